@@ -1,0 +1,772 @@
+//! The grasp file format, version 1: TOML text in, a validated [`Grasp`] out.
+//!
+//! The TOML is read into a spanned document tree and walked by hand, so that every error
+//! names the key path (`contact[2].mu`), the line and column, what was wrong and what is
+//! allowed. Unknown keys are errors with a suggestion, so a typo is never silently ignored.
+
+use std::ops::Range;
+
+use nalgebra::{Matrix3, Vector3};
+use toml::de::{DeTable, DeValue};
+use toml::Spanned;
+
+use crate::contact::{ContactType, Space};
+use crate::error::InputError;
+use crate::frames;
+use crate::model::{Contact, Expect, Grasp, Load};
+use crate::settings::Settings;
+
+type Val<'i> = Spanned<DeValue<'i>>;
+type Result<T> = std::result::Result<T, InputError>;
+
+/// Largest grasp file accepted, in bytes (a 10⁵-contact file is about 15 MB).
+pub const MAX_INPUT_BYTES: usize = 64 << 20;
+
+const TOP_KEYS: &[&str] = &["name", "space", "object", "defaults", "contact", "load", "expect"];
+const OBJECT_KEYS: &[&str] = &[
+    "position",
+    "quaternion",
+    "rotation",
+    "angle",
+    "characteristic_length",
+];
+const DEFAULT_KEYS: &[&str] = &["type", "mu", "gamma", "max_normal_force"];
+const CONTACT_KEYS: &[&str] = &[
+    "name",
+    "position",
+    "normal",
+    "rotation",
+    "quaternion",
+    "angle",
+    "frame",
+    "type",
+    "mu",
+    "gamma",
+    "max_normal_force",
+];
+const LOAD_KEYS: &[&str] = &["name", "wrench", "mass", "gravity", "center_of_mass"];
+const EXPECT_KEYS: &[&str] = &["force_closure", "rank", "min_margin", "min_epsilon", "holds"];
+
+/// Words people write for a key that the format spells otherwise.
+const SYNONYMS: &[(&str, &str)] = &[
+    ("friction", "mu"),
+    ("friction_coefficient", "mu"),
+    ("coefficient_of_friction", "mu"),
+    ("torsion", "gamma"),
+    ("torsional_friction", "gamma"),
+    ("orientation", "rotation"),
+    ("quat", "quaternion"),
+    ("pos", "position"),
+    ("point", "position"),
+    ("location", "position"),
+    ("kind", "type"),
+    ("model", "type"),
+    ("contact_type", "type"),
+    ("contacts", "contact"),
+    ("loads", "load"),
+    ("expected", "expect"),
+    ("expectations", "expect"),
+    ("default", "defaults"),
+    ("com", "center_of_mass"),
+    ("centre_of_mass", "center_of_mass"),
+    ("max_force", "max_normal_force"),
+    ("force_limit", "max_normal_force"),
+];
+
+/// Parse and validate one grasp file. Errors carry line and column where they are known.
+pub fn parse_grasp(text: &str, settings: &Settings) -> Result<Grasp> {
+    parse_unlocated(text, settings).map_err(|e| e.locate(text))
+}
+
+fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
+    if text.len() > MAX_INPUT_BYTES {
+        return Err(InputError::new(format!(
+            "file is {} bytes; grasp files are limited to {} bytes",
+            text.len(),
+            MAX_INPUT_BYTES
+        )));
+    }
+    let doc = DeTable::parse(text).map_err(|e| {
+        let mut err = InputError::new(format!("invalid TOML: {}", e.message().trim()));
+        err.span = e.span();
+        err
+    })?;
+    let root = Table::new(doc.get_ref(), String::new(), doc.span());
+    root.check_keys(TOP_KEYS)?;
+
+    let name = root.get("name").map(|v| string(v, "name")).transpose()?;
+    let space = match root.get("space") {
+        None => Space::Spatial,
+        Some(v) => match string(v, "space")?.as_str() {
+            "spatial" => Space::Spatial,
+            "planar" => Space::Planar,
+            other => {
+                return Err(InputError::at_key(
+                    "space",
+                    Some(v.span()),
+                    format!("must be \"spatial\" or \"planar\", got \"{other}\""),
+                ))
+            }
+        },
+    };
+    let ctx = Ctx { space, settings };
+
+    let mut object_rotation = Matrix3::identity();
+    let mut object_position = Vector3::zeros();
+    let mut characteristic_length = None;
+    if let Some(v) = root.get("object") {
+        let obj = table(v, "object")?;
+        obj.check_keys(OBJECT_KEYS)?;
+        if let Some(p) = obj.get("position") {
+            object_position = ctx.point(p, &obj.key("position"))?;
+        }
+        if let Some(r) = ctx.orientation(&obj, false)? {
+            object_rotation = r;
+        }
+        if let Some(l) = obj.get("characteristic_length") {
+            characteristic_length = Some(positive(l, &obj.key("characteristic_length"))?);
+        }
+    }
+
+    let defaults = match root.get("defaults") {
+        Some(v) => {
+            let d = table(v, "defaults")?;
+            d.check_keys(DEFAULT_KEYS)?;
+            Some(d)
+        }
+        None => None,
+    };
+
+    let contact_tables = match root.get("contact") {
+        Some(v) => array_of_tables(v, "contact")?,
+        None => Vec::new(),
+    };
+    if contact_tables.is_empty() {
+        return Err(InputError::at_key(
+            "contact",
+            None,
+            "is missing: a grasp needs at least one [[contact]] table",
+        ));
+    }
+    let mut contacts = Vec::with_capacity(contact_tables.len());
+    for t in &contact_tables {
+        contacts.push(ctx.contact(t, defaults.as_ref(), &object_rotation, &object_position)?);
+    }
+
+    let mut loads = Vec::new();
+    if let Some(v) = root.get("load") {
+        for t in array_of_tables(v, "load")? {
+            loads.push(ctx.load(&t, &object_rotation)?);
+        }
+    }
+
+    let expect = match root.get("expect") {
+        Some(v) => expectations(&table(v, "expect")?, text)?,
+        None => Expect::default(),
+    };
+
+    Ok(Grasp {
+        name,
+        space,
+        characteristic_length,
+        object_rotation,
+        object_position,
+        contacts,
+        loads,
+        expect,
+    })
+}
+
+/// Context of the walk: what every value's shape depends on.
+struct Ctx<'s> {
+    space: Space,
+    settings: &'s Settings,
+}
+
+impl Ctx<'_> {
+    fn contact(
+        &self,
+        t: &Table,
+        defaults: Option<&Table>,
+        object_rotation: &Matrix3<f64>,
+        object_position: &Vector3<f64>,
+    ) -> Result<Contact> {
+        t.check_keys(CONTACT_KEYS)?;
+        let name = t.get("name").map(|v| string(v, &t.key("name"))).transpose()?;
+        let position = match t.get("position") {
+            Some(v) => self.point(v, &t.key("position"))?,
+            None => return Err(t.missing("position", "a contact point")),
+        };
+        let rotation = match self.orientation(t, true)? {
+            Some(r) => r,
+            None => {
+                let allowed = match self.space {
+                    Space::Spatial => "normal, rotation or quaternion",
+                    Space::Planar => "normal, angle or rotation",
+                };
+                return Err(InputError::at_key(
+                    &t.path,
+                    Some(t.span.clone()),
+                    format!("needs an orientation: give exactly one of {allowed}"),
+                ));
+            }
+        };
+        let world = match t.get("frame") {
+            None => false,
+            Some(v) => match string(v, &t.key("frame"))?.as_str() {
+                "object" => false,
+                "world" => true,
+                other => {
+                    return Err(InputError::at_key(
+                        &t.key("frame"),
+                        Some(v.span()),
+                        format!("must be \"object\" or \"world\", got \"{other}\""),
+                    ))
+                }
+            },
+        };
+        let (position, rotation) = if world {
+            // p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc
+            (
+                object_rotation.transpose() * (position - object_position),
+                object_rotation.transpose() * rotation,
+            )
+        } else {
+            (position, rotation)
+        };
+
+        let lookup = |key: &str| lookup(t, defaults, key);
+        let kind = match lookup("type") {
+            None => {
+                return Err(t.missing(
+                    "type",
+                    "one of \"frictionless\", \"point-with-friction\", \"soft-finger\" \
+                     (here or in [defaults])",
+                ))
+            }
+            Some((key, v)) => {
+                let s = string(v, &key)?;
+                let kind = ContactType::parse(&s).ok_or_else(|| {
+                    InputError::at_key(
+                        &key,
+                        Some(v.span()),
+                        format!(
+                            "must be one of \"frictionless\", \"point-with-friction\", \
+                             \"soft-finger\", got \"{s}\"{}",
+                            suggestion(&s, &ContactType::NAMES)
+                        ),
+                    )
+                })?;
+                if kind == ContactType::SoftFinger && self.space == Space::Planar {
+                    return Err(InputError::at_key(
+                        &key,
+                        Some(v.span()),
+                        "is \"soft-finger\", which does not exist in the plane \
+                         (planar grasps allow \"frictionless\" or \"point-with-friction\")",
+                    ));
+                }
+                kind
+            }
+        };
+        let mu = coefficient(t, defaults, "mu", kind != ContactType::Frictionless, kind)?;
+        let gamma = coefficient(t, defaults, "gamma", kind == ContactType::SoftFinger, kind)?;
+        let max_normal_force = lookup("max_normal_force")
+            .map(|(key, v)| positive(v, &key))
+            .transpose()?;
+        Ok(Contact {
+            name,
+            kind,
+            position,
+            rotation,
+            mu,
+            gamma,
+            max_normal_force,
+        })
+    }
+
+    fn load(&self, t: &Table, object_rotation: &Matrix3<f64>) -> Result<Load> {
+        t.check_keys(LOAD_KEYS)?;
+        let name = t.get("name").map(|v| string(v, &t.key("name"))).transpose()?;
+        let p = self.space.wrench_dim();
+        match (t.get("wrench"), t.get("mass")) {
+            (Some(_), Some(m)) => Err(InputError::at_key(
+                &t.key("mass"),
+                Some(m.span()),
+                "cannot be given with wrench: a load is either a wrench or a mass",
+            )),
+            (Some(w), None) => {
+                for key in ["gravity", "center_of_mass"] {
+                    if let Some(v) = t.get(key) {
+                        return Err(InputError::at_key(
+                            &t.key(key),
+                            Some(v.span()),
+                            "goes with mass, not with wrench",
+                        ));
+                    }
+                }
+                let wrench = vector(w, &t.key("wrench"), p)?;
+                Ok(Load { name, wrench })
+            }
+            (None, Some(m)) => {
+                let mass = number(m, &t.key("mass"))?;
+                if mass < 0.0 {
+                    return Err(InputError::at_key(
+                        &t.key("mass"),
+                        Some(m.span()),
+                        format!("must be ≥ 0, got {mass}"),
+                    ));
+                }
+                let d = self.space.dim();
+                let g = match t.get("gravity") {
+                    Some(v) => to3(&vector(v, &t.key("gravity"), d)?),
+                    None => match self.space {
+                        Space::Spatial => Vector3::new(0.0, 0.0, -9.81),
+                        Space::Planar => Vector3::new(0.0, -9.81, 0.0),
+                    },
+                };
+                let c = match t.get("center_of_mass") {
+                    Some(v) => to3(&vector(v, &t.key("center_of_mass"), d)?),
+                    None => Vector3::zeros(),
+                };
+                // Gravity is given in the world frame; the wrench is wanted in the object frame.
+                let force = object_rotation.transpose() * (g * mass);
+                let torque = c.cross(&force);
+                let full = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
+                let wrench = self.space.wrench_rows().iter().map(|&r| full[r]).collect();
+                Ok(Load { name, wrench })
+            }
+            (None, None) => Err(t.missing(
+                "wrench",
+                &format!("{p} numbers (force first), or mass (with optional gravity and center_of_mass)"),
+            )),
+        }
+    }
+
+    /// A point: 3 numbers (planar: 2, embedded with z = 0).
+    fn point(&self, v: &Val, key: &str) -> Result<Vector3<f64>> {
+        Ok(to3(&vector(v, key, self.space.dim())?))
+    }
+
+    /// The orientation keys of a table: at most one of them. For contacts (`contact`) a
+    /// `normal` is allowed too.
+    fn orientation(&self, t: &Table, contact: bool) -> Result<Option<Matrix3<f64>>> {
+        let (allowed, refused): (&[&str], &[&str]) = match (self.space, contact) {
+            (Space::Spatial, true) => (&["normal", "rotation", "quaternion"], &["angle"]),
+            (Space::Spatial, false) => (&["rotation", "quaternion"], &["angle"]),
+            (Space::Planar, true) => (&["normal", "angle", "rotation"], &["quaternion"]),
+            (Space::Planar, false) => (&["angle", "rotation"], &["quaternion"]),
+        };
+        for &key in refused {
+            if let Some(v) = t.get(key) {
+                let what = match self.space {
+                    Space::Spatial => "is for planar grasps; a spatial orientation is",
+                    Space::Planar => "is for spatial grasps; a planar orientation is",
+                };
+                return Err(InputError::at_key(
+                    &t.key(key),
+                    Some(v.span()),
+                    format!("{what} one of {}", allowed.join(", ")),
+                ));
+            }
+        }
+        let given: Vec<(&str, &Val)> = allowed
+            .iter()
+            .filter_map(|&k| t.get(k).map(|v| (k, v)))
+            .collect();
+        if given.len() > 1 {
+            let (k, v) = given[1];
+            return Err(InputError::at_key(
+                &t.key(k),
+                Some(v.span()),
+                format!(
+                    "conflicts with {}: give exactly one of {}",
+                    given[0].0,
+                    allowed.join(", ")
+                ),
+            ));
+        }
+        let Some(&(k, v)) = given.first() else {
+            return Ok(None);
+        };
+        let key = t.key(k);
+        let tol = self.settings.rotation_tolerance;
+        let r = match (k, self.space) {
+            ("normal", Space::Spatial) => {
+                let n = vector(v, &key, 3)?;
+                frames::frame_from_normal3([n[0], n[1], n[2]])
+            }
+            ("normal", Space::Planar) => {
+                let n = vector(v, &key, 2)?;
+                frames::frame_from_normal2([n[0], n[1]])
+            }
+            ("quaternion", _) => {
+                let q = vector(v, &key, 4)?;
+                frames::from_quaternion([q[0], q[1], q[2], q[3]])
+            }
+            ("angle", _) => Ok(frames::from_angle(number(v, &key)?)),
+            (_, Space::Spatial) => {
+                let m = matrix(v, &key, 3)?;
+                frames::from_rows3(
+                    [
+                        [m[0][0], m[0][1], m[0][2]],
+                        [m[1][0], m[1][1], m[1][2]],
+                        [m[2][0], m[2][1], m[2][2]],
+                    ],
+                    tol,
+                )
+            }
+            (_, Space::Planar) => {
+                let m = matrix(v, &key, 2)?;
+                frames::from_rows2([[m[0][0], m[0][1]], [m[1][0], m[1][1]]], tol)
+            }
+        };
+        r.map(Some)
+            .map_err(|why| InputError::at_key(&key, Some(v.span()), why))
+    }
+}
+
+/// `mu` or `gamma`: required (> 0) where the contact type uses it; on the contact itself
+/// it is refused where the type does not (a default that does not apply is ignored).
+fn coefficient(
+    t: &Table,
+    defaults: Option<&Table>,
+    key: &str,
+    needed: bool,
+    kind: ContactType,
+) -> Result<Option<f64>> {
+    if !needed {
+        if let Some(v) = t.get(key) {
+            return Err(InputError::at_key(
+                &t.key(key),
+                Some(v.span()),
+                format!(
+                    "has no meaning for a \"{}\" contact: remove it or change the type",
+                    kind.as_str()
+                ),
+            ));
+        }
+        return Ok(None);
+    }
+    match lookup(t, defaults, key) {
+        Some((path, v)) => Ok(Some(positive(v, &path)?)),
+        None => {
+            let what = if key == "mu" {
+                "Coulomb friction coefficient > 0"
+            } else {
+                "torsional friction coefficient > 0 (a length)"
+            };
+            Err(t.missing(
+                key,
+                &format!(
+                    "the {what} of a \"{}\" contact (here or in [defaults])",
+                    kind.as_str()
+                ),
+            ))
+        }
+    }
+}
+
+/// A key set on the contact wins over `[defaults]`; returns its key path too.
+fn lookup<'a, 'i>(
+    t: &Table<'a, 'i>,
+    defaults: Option<&Table<'a, 'i>>,
+    key: &str,
+) -> Option<(String, &'a Val<'i>)> {
+    if let Some(v) = t.get(key) {
+        return Some((t.key(key), v));
+    }
+    defaults.and_then(|d| d.get(key).map(|v| (d.key(key), v)))
+}
+
+fn expectations(t: &Table, text: &str) -> Result<Expect> {
+    t.check_keys(EXPECT_KEYS)?;
+    let mut e = Expect {
+        present: true,
+        line: Some(crate::error::line_column(text, t.span.start).0),
+        ..Expect::default()
+    };
+    if let Some(v) = t.get("force_closure") {
+        e.force_closure = Some(boolean(v, &t.key("force_closure"))?);
+    }
+    if let Some(v) = t.get("holds") {
+        e.holds = Some(boolean(v, &t.key("holds"))?);
+    }
+    if let Some(v) = t.get("rank") {
+        let key = t.key("rank");
+        let r = number(v, &key)?;
+        if !(r >= 0.0 && r.fract() == 0.0 && r <= 6.0) {
+            return Err(InputError::at_key(
+                &key,
+                Some(v.span()),
+                format!("must be a whole number from 0 to 6, got {r}"),
+            ));
+        }
+        e.rank = Some(r as usize);
+    }
+    if let Some(v) = t.get("min_margin") {
+        e.min_margin = Some(number(v, &t.key("min_margin"))?);
+    }
+    if let Some(v) = t.get("min_epsilon") {
+        let key = t.key("min_epsilon");
+        let x = number(v, &key)?;
+        if x < 0.0 {
+            return Err(InputError::at_key(
+                &key,
+                Some(v.span()),
+                format!("must be ≥ 0, got {x}"),
+            ));
+        }
+        e.min_epsilon = Some(x);
+    }
+    Ok(e)
+}
+
+/// A table of the document with its key path, for keyed errors.
+struct Table<'a, 'i> {
+    entries: Vec<(&'a str, Range<usize>, &'a Val<'i>)>,
+    path: String,
+    span: Range<usize>,
+}
+
+impl<'a, 'i> Table<'a, 'i> {
+    fn new(t: &'a DeTable<'i>, path: String, span: Range<usize>) -> Self {
+        let entries = t
+            .iter()
+            .map(|(k, v)| (k.get_ref().as_ref(), k.span(), v))
+            .collect();
+        Table {
+            entries,
+            path,
+            span,
+        }
+    }
+
+    fn get(&self, key: &str) -> Option<&'a Val<'i>> {
+        self.entries
+            .iter()
+            .find(|(k, _, _)| *k == key)
+            .map(|(_, _, v)| *v)
+    }
+
+    fn key(&self, key: &str) -> String {
+        if self.path.is_empty() {
+            key.to_string()
+        } else {
+            format!("{}.{key}", self.path)
+        }
+    }
+
+    fn missing(&self, key: &str, what: &str) -> InputError {
+        InputError::at_key(
+            &self.key(key),
+            Some(self.span.clone()),
+            format!("is required: {what}"),
+        )
+    }
+
+    /// Refuse keys not in `allowed`, suggesting the nearest valid one.
+    fn check_keys(&self, allowed: &[&str]) -> Result<()> {
+        for (k, span, _) in &self.entries {
+            if !allowed.contains(k) {
+                let place = if self.path.is_empty() {
+                    "at the top level".to_string()
+                } else {
+                    format!("in {}", self.path)
+                };
+                let mut err = InputError::at_key(
+                    &self.key(k),
+                    Some(span.clone()),
+                    format!(
+                        "is not a known key {place}{}; allowed keys: {}",
+                        suggestion(k, allowed),
+                        allowed.join(", ")
+                    ),
+                );
+                err.message = format!("unknown key {}", err.message);
+                return Err(err);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// "; did you mean `mu`?" for a close or synonymous valid word, else "".
+fn suggestion(word: &str, allowed: &[&str]) -> String {
+    let lower = word.to_ascii_lowercase().replace('-', "_");
+    if let Some((_, to)) = SYNONYMS
+        .iter()
+        .find(|(from, to)| *from == lower && allowed.contains(to))
+    {
+        return format!("; did you mean `{to}`?");
+    }
+    let best = allowed
+        .iter()
+        .map(|a| (strsim::damerau_levenshtein(&lower, a), *a))
+        .min();
+    match best {
+        Some((d, a)) if d <= 2.max(a.len() / 3) && d < a.len() => format!("; did you mean `{a}`?"),
+        _ => String::new(),
+    }
+}
+
+fn type_error(v: &Val, key: &str, wanted: &str) -> InputError {
+    InputError::at_key(
+        key,
+        Some(v.span()),
+        format!("must be {wanted}, got {}", v.get_ref().type_str()),
+    )
+}
+
+fn string(v: &Val, key: &str) -> Result<String> {
+    match v.get_ref() {
+        DeValue::String(s) => Ok(s.to_string()),
+        _ => Err(type_error(v, key, "a string")),
+    }
+}
+
+fn boolean(v: &Val, key: &str) -> Result<bool> {
+    match v.get_ref() {
+        DeValue::Boolean(b) => Ok(*b),
+        _ => Err(type_error(v, key, "true or false")),
+    }
+}
+
+fn table<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Table<'a, 'i>> {
+    match v.get_ref() {
+        DeValue::Table(t) => Ok(Table::new(t, key.to_string(), v.span())),
+        _ => Err(type_error(v, key, "a table")),
+    }
+}
+
+/// `[[contact]]` tables (or an inline array of tables), keyed `contact[i]` from 0.
+fn array_of_tables<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Vec<Table<'a, 'i>>> {
+    let DeValue::Array(items) = v.get_ref() else {
+        return Err(type_error(v, key, &format!("an array of tables ([[{key}]])")));
+    };
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, item)| table(item, &format!("{key}[{i}]")))
+        .collect()
+}
+
+/// A finite number (integers are accepted); NaN and infinity are refused.
+fn number(v: &Val, key: &str) -> Result<f64> {
+    let x = match v.get_ref() {
+        DeValue::Float(f) => f.as_str().parse::<f64>().ok(),
+        DeValue::Integer(i) => i64::from_str_radix(i.as_str(), i.radix())
+            .map(|n| n as f64)
+            .ok()
+            .or_else(|| {
+                (i.radix() == 10)
+                    .then(|| i.as_str().parse::<f64>().ok())
+                    .flatten()
+            }),
+        _ => return Err(type_error(v, key, "a number")),
+    };
+    match x {
+        Some(x) if x.is_finite() => Ok(x),
+        _ => Err(InputError::at_key(
+            key,
+            Some(v.span()),
+            format!(
+                "must be a finite number, got {}",
+                match v.get_ref() {
+                    DeValue::Float(f) => f.as_str().to_string(),
+                    DeValue::Integer(i) => i.as_str().to_string(),
+                    _ => String::new(),
+                }
+            ),
+        )),
+    }
+}
+
+fn positive(v: &Val, key: &str) -> Result<f64> {
+    let x = number(v, key)?;
+    if x > 0.0 {
+        Ok(x)
+    } else {
+        Err(InputError::at_key(
+            key,
+            Some(v.span()),
+            format!("must be > 0, got {x}"),
+        ))
+    }
+}
+
+/// An array of exactly `n` numbers.
+fn vector(v: &Val, key: &str, n: usize) -> Result<Vec<f64>> {
+    let DeValue::Array(items) = v.get_ref() else {
+        return Err(type_error(v, key, &format!("an array of {n} numbers")));
+    };
+    if items.len() != n {
+        return Err(InputError::at_key(
+            key,
+            Some(v.span()),
+            format!("must be an array of {n} numbers, got {}", items.len()),
+        ));
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, x)| number(x, &format!("{key}[{i}]")))
+        .collect()
+}
+
+/// An n×n matrix written as n rows of n numbers.
+fn matrix(v: &Val, key: &str, n: usize) -> Result<Vec<Vec<f64>>> {
+    let wanted = format!("{n} rows of {n} numbers ({n}×{n}, row by row)");
+    let DeValue::Array(rows) = v.get_ref() else {
+        return Err(type_error(v, key, &wanted));
+    };
+    if rows.len() != n {
+        return Err(InputError::at_key(
+            key,
+            Some(v.span()),
+            format!("must be {wanted}, got {} rows", rows.len()),
+        ));
+    }
+    rows.iter()
+        .enumerate()
+        .map(|(i, row)| vector(row, &format!("{key}[{i}]"), n))
+        .collect()
+}
+
+fn to3(v: &[f64]) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v.get(2).copied().unwrap_or(0.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> InputError {
+        parse_grasp(text, &Settings::default()).unwrap_err()
+    }
+
+    #[test]
+    fn suggestions() {
+        assert_eq!(suggestion("friction", CONTACT_KEYS), "; did you mean `mu`?");
+        assert_eq!(suggestion("postion", CONTACT_KEYS), "; did you mean `position`?");
+        assert_eq!(suggestion("qqqqqqqq", CONTACT_KEYS), "");
+    }
+
+    #[test]
+    fn errors_name_key_line_and_column() {
+        let e = err("[[contact]]\ntype = \"point-with-friction\"\nposition = [0, 1, 0]\nnormal = [0, -1, 0]\nmu = -0.2\n");
+        assert_eq!(e.key.as_deref(), Some("contact[0].mu"));
+        assert_eq!(e.message, "contact[0].mu must be > 0, got -0.2");
+        assert_eq!((e.line, e.column), (Some(5), Some(6)));
+    }
+
+    #[test]
+    fn nan_and_infinity_are_refused() {
+        for bad in ["nan", "inf", "-inf"] {
+            let e = err(&format!(
+                "[[contact]]\ntype = \"frictionless\"\nposition = [0, {bad}, 0]\nnormal = [0, -1, 0]\n"
+            ));
+            assert_eq!(e.key.as_deref(), Some("contact[0].position[1]"), "{bad}");
+            assert!(e.message.contains("finite"), "{}", e.message);
+        }
+    }
+}

@@ -1,0 +1,80 @@
+//! The validated, typed grasp that analysis works on. Everything is in the object frame,
+//! in the file's own units; [`crate::input`] builds it and guarantees its invariants
+//! (finite numbers, proper rotations, μ, γ > 0 where required, no soft finger in the plane).
+
+use nalgebra::{Matrix3, Vector3};
+
+pub use crate::contact::{ContactType, Space};
+
+/// A grasp read from one file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasp {
+    pub name: Option<String>,
+    pub space: Space,
+    /// `object.characteristic_length`, if the file gave one.
+    pub characteristic_length: Option<f64>,
+    /// Pose of the object frame in the world frame (used for `frame = "world"` and gravity).
+    pub object_rotation: Matrix3<f64>,
+    pub object_position: Vector3<f64>,
+    pub contacts: Vec<Contact>,
+    pub loads: Vec<Load>,
+    pub expect: Expect,
+}
+
+/// One contact, in the object frame. Planar contacts have z = 0 and a rotation whose
+/// top-left 2×2 block is the planar rotation ([`crate::frames`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    pub name: Option<String>,
+    pub kind: ContactType,
+    pub position: Vector3<f64>,
+    /// R_oc: its columns are the contact axes written in the object frame.
+    pub rotation: Matrix3<f64>,
+    /// Coulomb friction; `None` for frictionless contacts.
+    pub mu: Option<f64>,
+    /// Torsional friction (a length); `None` unless soft finger.
+    pub gamma: Option<f64>,
+    /// Largest allowed normal force, if limited.
+    pub max_normal_force: Option<f64>,
+}
+
+/// An external wrench on the object (theory §6), resolved to the object frame at its origin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Load {
+    pub name: Option<String>,
+    /// `wrench_dim` numbers, force first.
+    pub wrench: Vec<f64>,
+}
+
+/// What `grasp check` compares against (`[expect]`); every field optional.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Expect {
+    /// Whether the file had an `[expect]` table at all (without one: force-closure expected).
+    pub present: bool,
+    /// 1-based line of the `[expect]` table, for annotations.
+    pub line: Option<usize>,
+    pub force_closure: Option<bool>,
+    pub rank: Option<usize>,
+    pub min_margin: Option<f64>,
+    pub min_epsilon: Option<f64>,
+    pub holds: Option<bool>,
+}
+
+impl Grasp {
+    /// L of theory §3: the file's `characteristic_length`, else max_i |p_i|, else 1.
+    pub fn characteristic_length(&self) -> f64 {
+        if let Some(l) = self.characteristic_length {
+            return l;
+        }
+        let r = self
+            .contacts
+            .iter()
+            .map(|c| c.position.norm())
+            .fold(0.0_f64, f64::max);
+        if r > 0.0 {
+            r
+        } else {
+            1.0
+        }
+    }
+}
