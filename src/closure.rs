@@ -31,23 +31,42 @@ pub struct Closure {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Margin {
     pub margin: Option<f64>,
-    /// The maximising internal force (G f = 0, file units).
+    /// The maximising internal force (unit-free variables).
     pub force: Option<Vec<f64>>,
     /// The wrench from the program's dual, normalised coordinates (see [`margin`]).
     pub dual_wrench: Option<Vec<f64>>,
 }
 
 /// Decide force closure from the rank and the margin program.
+///
+/// The verdict and certificates come from the margin program on the unit-free map G_u; the
+/// reported margin is theory §4's s* on G_n. The two programs differ only in how s enters
+/// a soft finger's torsion row (|τ| ≤ γ f_n − s, in the file's units, versus
+/// |τ/L| ≤ (γ/L) f_n − s), so they agree in sign, and in value when there is no soft finger
+/// or L = 1; otherwise the reported margin takes a second solve.
 pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closure, String> {
     let p = map.wrench_dim();
-    let m = margin(map, settings)?;
+    let m = match &rank.no_internal_force {
+        // Settled by linear algebra: the margin program would be infeasible.
+        Some(w) => Margin {
+            margin: None,
+            force: None,
+            dual_wrench: Some(w.clone()),
+        },
+        None => margin(map, settings, MarginForm::UnitFree)?,
+    };
+    let reported = if m.margin.is_some() && map.has_scaled_torsion() {
+        margin(map, settings, MarginForm::Theory)?.margin
+    } else {
+        m.margin
+    };
     let full_rank = rank.rank == p;
     let inside = m.margin.is_some_and(|s| s > settings.margin_tolerance);
     if full_rank && inside {
         return Ok(Closure {
             force_closure: true,
-            margin: m.margin,
-            internal_force: m.force,
+            margin: reported,
+            internal_force: m.force.map(|f| map.to_file_units(&f)),
             unresisted_wrench: None,
             reason: None,
         });
@@ -55,7 +74,7 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     let (reason, wrench) = if !full_rank {
         (Reason::RankDeficient, rank.left_null.clone())
     } else {
-        // u = D w: w · G_n f = u · G (S f), so the dual's wrench in file units is D w.
+        // u = D w: w · G_u f = u · G f (f in file units), so the dual's wrench is D w.
         let w = m.dual_wrench.expect("dual wrench when not closed");
         let raw: Vec<f64> = w
             .iter()
@@ -72,29 +91,36 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     };
     Ok(Closure {
         force_closure: false,
-        margin: m.margin,
+        margin: reported,
         internal_force: None,
         unresisted_wrench: wrench,
         reason: Some(reason),
     })
 }
 
-/// The margin program of theory §4 on G_n:
-/// maximise s subject to G_n f = 0, Σ f_normal = 1, f_i − s ∈ FC_i (as the page writes it).
+/// Which margin program: theory §4 as written, or its unit-free form (see [`closure`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MarginForm {
+    Theory,
+    UnitFree,
+}
+
+/// The margin program of theory §4, in the unit-free variables of G_u:
+/// maximise s subject to G_u f = 0, Σ f_normal = 1, and each cone constraint less s.
+/// In `Theory` form a torsion row reads |f_4| ≤ (γ/L) f_n − s/L, which is theory's
+/// |τ| ≤ γ f_n − s with τ = L f_4.
 ///
-/// Its dual gives the certificate of non-closure. With z the dual of the equality rows
-/// G_n f = 0 (call it w) and of the normalisation (λ = s* at the optimum), stationarity reads
-/// G_nᵀ w = Cᵀ y − s* N with y in the dual cones, so for s* ≤ 0, w · G_n f ≥ 0 on every cone.
-/// When the program is infeasible, clarabel's certificate has y = 0 and G_nᵀ w = |λ| N,
-/// which serves the same way.
-pub fn margin(map: &GraspMap, settings: &Settings) -> Result<Margin, String> {
+/// Its dual gives the certificate of non-closure. With w the dual of the equality rows
+/// G_u f = 0 and λ = s* that of the normalisation, stationarity reads
+/// G_uᵀ w = Cᵀ y − s* N with y in the dual cones, so for s* ≤ 0, w · G_u f ≥ 0 on every cone.
+pub fn margin(map: &GraspMap, settings: &Settings, form: MarginForm) -> Result<Margin, String> {
     let p = map.wrench_dim();
     let m = map.columns();
     let s = m;
     let mut prog = Program::new(m + 1);
     prog.set_cost(s, -1.0);
     for r in 0..p {
-        prog.equal((0..m).map(|j| (j, map.g_n[(r, j)])), 0.0);
+        prog.equal((0..m).map(|j| (j, map.g_u[(r, j)])), 0.0);
     }
     prog.equal(
         map.cones
@@ -103,7 +129,11 @@ pub fn margin(map: &GraspMap, settings: &Settings) -> Result<Margin, String> {
             .map(|(i, c)| (map.offsets[i] + c.normal_index(), 1.0)),
         1.0,
     );
-    prog.friction_cones(&map.cones, &map.offsets, Some(s));
+    let torsion_margin = match form {
+        MarginForm::Theory => 1.0 / map.length,
+        MarginForm::UnitFree => 1.0,
+    };
+    prog.friction_cones(&map.cones, &map.offsets, Some(s), torsion_margin);
     let sol = prog.solve(settings);
     match sol.outcome {
         Outcome::Solved => Ok(Margin {

@@ -1,8 +1,9 @@
 //! Contact models (theory §2, chapter Table 5.2): each model's basis, friction cone, support
 //! function and dual-cone test live here, and closure, quality and loads all use them.
 //!
-//! A contact's force vector `f` has one entry per basis column, in the order of the table
-//! (a soft finger's fourth entry is its torque about the normal, in the file's units).
+//! A contact's force vector `f` has one entry per basis column, in the order of the table.
+//! The solvers use unit-free variables ([`crate::grasp_map::GraspMap`]): there a soft
+//! finger's fourth entry is its torque about the normal divided by L, and `gamma` is γ/L.
 
 use serde::Serialize;
 
@@ -95,7 +96,7 @@ pub struct Cone {
     pub space: Space,
     /// Coulomb friction (0 for frictionless).
     pub mu: f64,
-    /// Torsional friction, a length (0 unless soft finger).
+    /// Torsional friction (0 unless soft finger); γ/L in unit-free variables.
     pub gamma: f64,
 }
 
@@ -207,6 +208,8 @@ impl Cone {
 pub struct Expr {
     pub terms: Vec<(usize, f64)>,
     pub margin: f64,
+    /// A soft finger's torsion row (theory §4 writes its margin in the file's units).
+    pub torsion: bool,
 }
 
 /// The cones that make up FC_i, as expressions in the contact's entries.
@@ -222,7 +225,16 @@ impl Cone {
     /// FC_i as conic blocks (theory §4's constraints: f ∈ FC_i when s = 0).
     pub fn blocks(&self) -> Vec<Block> {
         let n = self.normal_index();
-        let e = |terms: Vec<(usize, f64)>, margin: f64| Expr { terms, margin };
+        let e = |terms: Vec<(usize, f64)>, margin: f64| Expr {
+            terms,
+            margin,
+            torsion: false,
+        };
+        let torsion = |terms: Vec<(usize, f64)>| Expr {
+            terms,
+            margin: -1.0,
+            torsion: true,
+        };
         match (self.space, self.kind) {
             (_, ContactType::Frictionless) => vec![Block::Nonneg(vec![e(vec![(n, 1.0)], -1.0)])],
             (Space::Planar, _) => vec![Block::Nonneg(vec![
@@ -237,8 +249,8 @@ impl Cone {
                 ])];
                 if kind == ContactType::SoftFinger {
                     blocks.push(Block::Nonneg(vec![
-                        e(vec![(n, self.gamma), (3, -1.0)], -1.0),
-                        e(vec![(n, self.gamma), (3, 1.0)], -1.0),
+                        torsion(vec![(n, self.gamma), (3, -1.0)]),
+                        torsion(vec![(n, self.gamma), (3, 1.0)]),
                     ]));
                 }
                 blocks
@@ -287,7 +299,7 @@ mod tests {
     fn dual_slack_matches_definition() {
         let c = soft();
         // on the boundary of the dual cone: a_n = μ‖a_t‖ + γ|a_4|
-        assert!(c.dual_slack(&[3.0, 4.0, 2.9, 1.0]).abs() < 1e-12);
+        assert!(c.dual_slack(&[3.0, 4.0, 2.7, 1.0]).abs() < 1e-12);
         let planar = Cone {
             kind: ContactType::PointWithFriction,
             space: Space::Planar,

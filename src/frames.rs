@@ -43,7 +43,7 @@ fn check_rotation<D: nalgebra::Dim, S: nalgebra::storage::Storage<f64, D, D>>(
     let worst = deviation.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     if worst > tol {
         return Err(format!(
-            "must be orthonormal (RᵀR = I within {tol:e}); it is off by {worst:.3e}"
+            "must be orthonormal (RᵀR = I within {tol:e}); it is off by {worst:.3}"
         ));
     }
     if (det - 1.0).abs() > tol {

@@ -6,18 +6,25 @@ use crate::contact::{Basis, Cone, Space};
 use crate::model::Grasp;
 use crate::settings::Settings;
 
-/// G in the file's units, and G_n = D G, the same map with its torque rows divided by L
-/// (theory §3). Contact forces keep the file's units in both.
+/// G in the file's units; G_n = D G, its torque rows divided by L (theory §3); and G_u,
+/// the unit-free map the solvers use.
+///
+/// G_u differs from G_n only for soft fingers: their torsion variable is the contact torque
+/// divided by L (column × L) and their cone uses γ/L. Every force, cone and wrench in G_u
+/// is then free of the length unit, which keeps verdicts, certificates, loads and quality
+/// unit-independent and the conic programs well scaled. Without soft fingers G_u = G_n.
 #[derive(Debug, Clone)]
 pub struct GraspMap {
     pub space: Space,
     /// p × m, in the file's units.
     pub g: DMatrix<f64>,
-    /// p × m, length-normalised.
+    /// p × m, length-normalised as theory §3 writes it (singular values, rank).
     pub g_n: DMatrix<f64>,
+    /// p × m, unit-free (see above).
+    pub g_u: DMatrix<f64>,
     /// L of theory §3.
     pub length: f64,
-    /// Each contact's cone.
+    /// Each contact's cone in unit-free variables (soft fingers: γ/L).
     pub cones: Vec<Cone>,
     /// First column of each contact in G (and `offsets[k] = m`).
     pub offsets: Vec<usize>,
@@ -35,7 +42,7 @@ impl GraspMap {
                 kind: c.kind,
                 space,
                 mu: c.mu.unwrap_or(0.0),
-                gamma: c.gamma.unwrap_or(0.0),
+                gamma: c.gamma.unwrap_or(0.0) / length,
             })
             .collect();
         let mut offsets = Vec::with_capacity(cones.len() + 1);
@@ -48,16 +55,19 @@ impl GraspMap {
 
         let mut g = DMatrix::zeros(p, m);
         let mut g_n = DMatrix::zeros(p, m);
+        let mut g_u = DMatrix::zeros(p, m);
         let rows = space.wrench_rows();
         for (i, (contact, cone)) in grasp.contacts.iter().zip(&cones).enumerate() {
             for (j, basis) in cone.basis().iter().enumerate() {
                 // Ad^T_{g_oc^-1} applied to a basis wrench (theory §1).
-                let (force, torque) = match *basis {
+                let (force, torque, torsion) = match *basis {
                     Basis::Force(axis) => {
                         let dir: Vector3<f64> = contact.rotation.column(axis).into();
-                        (dir, contact.position.cross(&dir))
+                        (dir, contact.position.cross(&dir), false)
                     }
-                    Basis::Torque(axis) => (Vector3::zeros(), contact.rotation.column(axis).into()),
+                    Basis::Torque(axis) => {
+                        (Vector3::zeros(), contact.rotation.column(axis).into(), true)
+                    }
                 };
                 let full = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
                 let col = offsets[i] + j;
@@ -68,6 +78,11 @@ impl GraspMap {
                     } else {
                         full[fr]
                     };
+                    g_u[(r, col)] = if torsion {
+                        full[fr]
+                    } else {
+                        g_n[(r, col)]
+                    };
                 }
             }
         }
@@ -75,6 +90,7 @@ impl GraspMap {
             space,
             g,
             g_n,
+            g_u,
             length,
             cones,
             offsets,
@@ -108,6 +124,22 @@ impl GraspMap {
         )
     }
 
+    /// Whether G_u differs from G_n (soft fingers with L ≠ 1).
+    pub fn has_scaled_torsion(&self) -> bool {
+        self.length != 1.0 && self.cones.iter().any(|c| c.torsion_index().is_some())
+    }
+
+    /// A unit-free force vector (torsion entries = torque / L) in the file's units.
+    pub fn to_file_units(&self, f: &[f64]) -> Vec<f64> {
+        let mut out = f.to_vec();
+        for (i, cone) in self.cones.iter().enumerate() {
+            if let Some(k) = cone.torsion_index() {
+                out[self.offsets[i] + k] *= self.length;
+            }
+        }
+        out
+    }
+
     /// Rows of G, for the report.
     pub fn rows(&self) -> Vec<Vec<f64>> {
         (0..self.g.nrows())
@@ -124,33 +156,41 @@ pub struct Rank {
     pub singular_values: Vec<f64>,
     /// A unit wrench w (file units) with Gᵀ w = 0, when rank < p.
     pub left_null: Option<Vec<f64>>,
+    /// When no internal force exists at all (no f with G f = 0 and Σ f_normal = 1): a
+    /// normalised-coordinates wrench w with G_nᵀ w = N (N = 1 on every normal column), so
+    /// that w · G_n f = Σ f_normal ≥ 0 on the cones. `None` when internal forces exist.
+    pub no_internal_force: Option<Vec<f64>>,
 }
 
-/// SVD of G_n (theory §3). A map with fewer columns than rows is padded with zero columns so
-/// that U is square and its trailing columns span the left null space.
+/// SVD of G_n (theory §3), by faer: nalgebra's SVD can return wrong singular values when
+/// vectors are requested (dimforge/nalgebra#1172), which would corrupt ranks. A map with fewer
+/// columns than rows is padded with zero columns so that U is square and its trailing
+/// columns span the left null space.
 pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
     let p = map.wrench_dim();
     let m = map.columns();
-    let a = if m < p {
-        let mut a = DMatrix::zeros(p, p);
-        a.columns_mut(0, m).copy_from(&map.g_n);
-        a
-    } else {
-        map.g_n.clone()
+    let cols = m.max(p);
+    let a = faer::Mat::<f64>::from_fn(p, cols, |r, c| if c < m { map.g_n[(r, c)] } else { 0.0 });
+    let Ok(svd) = a.thin_svd() else {
+        // faer reports non-convergence only for non-finite input, which validation excludes.
+        return Rank {
+            rank: 0,
+            singular_values: vec![f64::NAN; m.min(p)],
+            left_null: None,
+            no_internal_force: None,
+        };
     };
-    let svd = a.svd(true, false);
-    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
-    order.sort_by(|&i, &j| svd.singular_values[j].total_cmp(&svd.singular_values[i]));
-    let sv: Vec<f64> = order.iter().map(|&i| svd.singular_values[i]).collect();
+    let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
+    let mut order: Vec<usize> = (0..p).collect();
+    order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
+    let sv: Vec<f64> = order.iter().map(|&i| s[i]).collect();
     let smax = sv.first().copied().unwrap_or(0.0);
     let rank = sv
         .iter()
-        .filter(|&&s| s > settings.rank_tolerance * smax && s > 0.0)
+        .filter(|&&x| x > settings.rank_tolerance * smax && x > 0.0)
         .count();
-    let left_null = (rank < p).then(|| {
-        let u = svd.u.as_ref().expect("U was requested");
-        // The left singular vector of the smallest singular value; G_nᵀ w = 0 ⇔ Gᵀ (D w) = 0.
-        let w: Vec<f64> = u.column(order[p - 1]).iter().copied().collect();
+    let to_raw = |w: Vec<f64>| -> Vec<f64> {
+        // G_nᵀ w = Gᵀ (D w): the wrench in file units is D w.
         let raw: Vec<f64> = (0..p)
             .map(|r| {
                 if map.space.is_torque_row(r) {
@@ -161,11 +201,34 @@ pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
             })
             .collect();
         unit(&raw)
-    });
+    };
+    // The left singular vector of the smallest singular value.
+    let left_null = (rank < p).then(|| to_raw((0..p).map(|r| u[(r, order[p - 1])]).collect()));
+    let no_internal_force = {
+        // Is N (1 on every normal column) in the row space of G_n? Then G_n f = 0 forces
+        // Σ f_normal = 0, and w = Σ_j u_j (v_j · N) / σ_j has G_nᵀ w = N.
+        let mut normal = DVector::zeros(cols);
+        for (i, c) in map.cones.iter().enumerate() {
+            normal[map.offsets[i] + c.normal_index()] = 1.0;
+        }
+        let mut residual = normal.clone();
+        let mut w = vec![0.0; p];
+        for &j in order.iter().take(rank) {
+            let c: f64 = (0..cols).map(|k| v[(k, j)] * normal[k]).sum();
+            for k in 0..cols {
+                residual[k] -= v[(k, j)] * c;
+            }
+            for (r, wr) in w.iter_mut().enumerate() {
+                *wr += u[(r, j)] * c / s[j];
+            }
+        }
+        (residual.norm() <= 1e-9 * normal.norm()).then_some(w)
+    };
     Rank {
         rank,
         singular_values: sv.into_iter().take(m.min(p)).collect(),
         left_null,
+        no_internal_force,
     }
 }
 

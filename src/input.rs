@@ -573,16 +573,15 @@ impl<'a, 'i> Table<'a, 'i> {
                 } else {
                     format!("in {}", self.path)
                 };
-                let mut err = InputError::at_key(
+                let err = InputError::at_key(
                     &self.key(k),
                     Some(span.clone()),
                     format!(
-                        "is not a known key {place}{}; allowed keys: {}",
+                        "is not a known key{}; allowed {place}: {}",
                         suggestion(k, allowed),
                         allowed.join(", ")
                     ),
                 );
-                err.message = format!("unknown key {}", err.message);
                 return Err(err);
             }
         }

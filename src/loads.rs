@@ -75,7 +75,7 @@ fn hold(grasp: &Grasp, map: &GraspMap, load: &Load, settings: &Settings) -> Resu
 }
 
 /// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit.
-/// Solved on G_n (torque rows / L) for conditioning; the answer is in file units.
+/// Solved on the unit-free G_u; the answer is in file units.
 pub fn least_grip(
     map: &GraspMap,
     w_ext: &[f64],
@@ -89,9 +89,9 @@ pub fn least_grip(
     let mut prog = Program::new(m + 1);
     prog.set_cost(t, 1.0);
     for r in 0..p {
-        prog.equal((0..m).map(|j| (j, map.g_n[(r, j)])), -w_n[r]);
+        prog.equal((0..m).map(|j| (j, map.g_u[(r, j)])), -w_n[r]);
     }
-    prog.friction_cones(&map.cones, &map.offsets, None);
+    prog.friction_cones(&map.cones, &map.offsets, None, 1.0);
     for (i, cone) in map.cones.iter().enumerate() {
         let n = map.offsets[i] + cone.normal_index();
         prog.nonneg(&[(t, 1.0), (n, -1.0)], 0.0);
@@ -102,7 +102,7 @@ pub fn least_grip(
     let sol = prog.solve(settings);
     match sol.outcome {
         Outcome::Solved => {
-            let f = sol.x[..m].to_vec();
+            let f = map.to_file_units(&sol.x[..m]);
             Ok(Some((sol.x[t], f)))
         }
         Outcome::Infeasible => Ok(None),

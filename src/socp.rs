@@ -97,15 +97,23 @@ impl Program {
     }
 
     /// f_i ∈ FC_i for every contact, with the margin variable `s` entering as theory §4
-    /// says when given. `offsets[i]` is contact i's first variable.
-    pub fn friction_cones(&mut self, cones: &[Cone], offsets: &[usize], s: Option<usize>) {
+    /// says when given (in torsion rows with the factor `torsion_margin`). `offsets[i]` is
+    /// contact i's first variable.
+    pub fn friction_cones(
+        &mut self,
+        cones: &[Cone],
+        offsets: &[usize],
+        s: Option<usize>,
+        torsion_margin: f64,
+    ) {
         for (cone, &off) in cones.iter().zip(offsets) {
             for block in cone.blocks() {
                 let lower = |e: &crate::contact::Expr| {
                     let mut t: Vec<(usize, f64)> =
                         e.terms.iter().map(|&(k, v)| (off + k, v)).collect();
                     if let (Some(s), true) = (s, e.margin != 0.0) {
-                        t.push((s, e.margin));
+                        let factor = if e.torsion { torsion_margin } else { 1.0 };
+                        t.push((s, e.margin * factor));
                     }
                     t
                 };

@@ -1,0 +1,169 @@
+//! Verdicts and metrics must not change when the grasp is moved rigidly, when contacts are
+//! reordered, or when the length unit changes (theory §3, §7).
+
+mod common;
+
+use common::*;
+use proptest::prelude::*;
+
+#[derive(Debug, Clone)]
+struct C {
+    p: [f64; 3],
+    n: [f64; 3],
+    kind: usize,
+    mu: f64,
+    gamma: f64,
+}
+
+const KINDS: [&str; 3] = ["frictionless", "point-with-friction", "soft-finger"];
+
+fn contact() -> impl Strategy<Value = C> {
+    (
+        (0.0..std::f64::consts::TAU, -1.0f64..1.0),
+        prop::array::uniform3(-0.4f64..0.4),
+        0usize..3,
+        0.2f64..1.0,
+        0.02f64..0.3,
+    )
+        .prop_map(|((phi, z), noise, kind, mu, gamma)| {
+            let r = (1.0 - z * z).sqrt();
+            let p = [r * phi.cos(), r * phi.sin(), z];
+            let n = [-p[0] + noise[0], -p[1] + noise[1], -p[2] + noise[2]];
+            C { p, n, kind, mu, gamma }
+        })
+}
+
+fn grasp() -> impl Strategy<Value = Vec<C>> {
+    prop::collection::vec(contact(), 2..7)
+}
+
+fn fmt(v: &[f64]) -> String {
+    format!("[{}]", v.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", "))
+}
+
+fn toml(cs: &[C], header: &str, world: bool) -> String {
+    let mut s = header.to_string();
+    for c in cs {
+        s += &format!(
+            "[[contact]]\ntype = \"{}\"\nposition = {}\nnormal = {}\n",
+            KINDS[c.kind],
+            fmt(&c.p),
+            fmt(&c.n)
+        );
+        if c.kind > 0 {
+            s += &format!("mu = {:e}\n", c.mu);
+        }
+        if c.kind == 2 {
+            s += &format!("gamma = {:e}\n", c.gamma);
+        }
+        if world {
+            s += "frame = \"world\"\n";
+        }
+    }
+    s
+}
+
+/// Rotation matrix of a unit quaternion [w, x, y, z], written out independently of the library.
+fn rot(q: [f64; 4]) -> [[f64; 3]; 3] {
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let [w, x, y, z] = q.map(|v| v / n);
+    [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ]
+}
+
+fn apply(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] * v[j]).sum())
+}
+
+fn same_verdict(a: &Rec, b: &Rec) {
+    assert_eq!(a.rank, b.rank);
+    assert_eq!(a.force_closure, b.force_closure);
+}
+
+fn same_margin(a: &Rec, b: &Rec) {
+    match (a.closure.margin, b.closure.margin) {
+        (Some(x), Some(y)) => assert!((x - y).abs() < 1e-6 * (1.0 + x.abs()), "margin {x} vs {y}"),
+        (None, None) => {}
+        (x, y) => panic!("margin {x:?} vs {y:?}"),
+    }
+}
+
+fn same_singular_values(a: &Rec, b: &Rec) {
+    for (x, y) in a.singular_values.iter().zip(&b.singular_values) {
+        assert!((x - y).abs() < 1e-8 * (1.0 + x.abs()), "σ {x} vs {y}");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+
+    #[test]
+    fn rigid_motion_in_world_coordinates(cs in grasp(),
+                                         q in prop::array::uniform4(-1.0f64..1.0),
+                                         t in prop::array::uniform3(-5.0f64..5.0)) {
+        prop_assume!(q.iter().map(|x| x * x).sum::<f64>() > 0.1);
+        let base = analyze_text(&toml(&cs, "", false));
+        let r = rot(q);
+        let moved: Vec<C> = cs.iter().map(|c| {
+            let p = apply(&r, c.p);
+            C { p: [p[0] + t[0], p[1] + t[1], p[2] + t[2]], n: apply(&r, c.n), ..c.clone() }
+        }).collect();
+        let header = format!("[object]\nposition = {}\nquaternion = {}\n", fmt(&t), fmt(&q));
+        let rec = analyze_text(&toml(&moved, &header, true));
+        same_verdict(&base, &rec);
+        same_margin(&base, &rec);
+        same_singular_values(&base, &rec);
+        check_certificate(&rec);
+    }
+
+    #[test]
+    fn reordering_contacts(cs in grasp(), seed in any::<u64>()) {
+        let mut shuffled = cs.clone();
+        // a deterministic permutation from the seed
+        let k = shuffled.len();
+        for i in (1..k).rev() {
+            let j = (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64) >> 33) as usize % (i + 1);
+            shuffled.swap(i, j);
+        }
+        let a = analyze_text(&toml(&cs, "", false));
+        let b = analyze_text(&toml(&shuffled, "", false));
+        same_verdict(&a, &b);
+        same_margin(&a, &b);
+        same_singular_values(&a, &b);
+    }
+
+    #[test]
+    fn changing_the_length_unit(cs in grasp(), c in prop::sample::select(vec![1e-3, 0.0254, 1e3])) {
+        let scaled: Vec<C> = cs.iter().map(|x| C {
+            p: x.p.map(|v| v * c), gamma: x.gamma * c, ..x.clone()
+        }).collect();
+        let a = analyze_text(&toml(&cs, "", false));
+        let b = analyze_text(&toml(&scaled, "", false));
+        same_verdict(&a, &b);
+        check_certificate(&b);
+        // Theory §4 writes a soft finger's torsion limit |τ| ≤ γ f_n − s in the file's units,
+        // so only grasps without soft fingers have a margin and σ free of the unit.
+        if cs.iter().all(|x| x.kind < 2) {
+            same_margin(&a, &b);
+            same_singular_values(&a, &b);
+        }
+    }
+
+    #[test]
+    fn moving_the_reference_point(cs in grasp(), t in prop::array::uniform3(-0.5f64..0.5)) {
+        // The same contacts about another object origin: G changes by an invertible wrench
+        // transform, so rank, verdict and (with G f = 0 unchanged) the margin stay.
+        let shifted: Vec<C> = cs.iter().map(|x| C {
+            p: [x.p[0] + t[0], x.p[1] + t[1], x.p[2] + t[2]], ..x.clone()
+        }).collect();
+        let a = analyze_text(&toml(&cs, "", false));
+        let b = analyze_text(&toml(&shifted, "", false));
+        same_verdict(&a, &b);
+        if cs.iter().all(|x| x.kind < 2) {
+            same_margin(&a, &b);
+        }
+    }
+}
