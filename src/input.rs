@@ -598,6 +598,11 @@ fn suggestion(word: &str, allowed: &[&str]) -> String {
     {
         return format!("; did you mean `{to}`?");
     }
+    if lower.len() >= 3 {
+        if let Some(a) = allowed.iter().find(|a| a.contains(lower.as_str())) {
+            return format!("; did you mean `{a}`?");
+        }
+    }
     let best = allowed
         .iter()
         .map(|a| (strsim::damerau_levenshtein(&lower, a), *a))
