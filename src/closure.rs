@@ -114,6 +114,28 @@ pub enum MarginForm {
 /// G_u f = 0 and λ = s* that of the normalisation, stationarity reads
 /// G_uᵀ w = Cᵀ y − s* N with y in the dual cones, so for s* ≤ 0, w · G_u f ≥ 0 on every cone.
 pub fn margin(map: &GraspMap, settings: &Settings, form: MarginForm) -> Result<Margin, String> {
+    let (p, m, s) = (map.wrench_dim(), map.columns(), map.columns());
+    let sol = margin_program(map, form).solve(settings);
+    match sol.outcome {
+        Outcome::Solved => Ok(Margin {
+            margin: Some(sol.x[s]),
+            force: Some(sol.x[..m].to_vec()),
+            dual_wrench: Some(sol.z[..p].to_vec()),
+        }),
+        Outcome::Infeasible => Ok(Margin {
+            margin: None,
+            force: None,
+            dual_wrench: Some(sol.z[..p].to_vec()),
+        }),
+        Outcome::Failed => Err(format!(
+            "the conic solver did not converge on the margin program ({} iterations)",
+            sol.iterations
+        )),
+    }
+}
+
+/// The margin program itself: variables (f, s), the first `wrench_dim` rows G_u f = 0.
+pub fn margin_program(map: &GraspMap, form: MarginForm) -> Program {
     let p = map.wrench_dim();
     let m = map.columns();
     let s = m;
@@ -134,21 +156,5 @@ pub fn margin(map: &GraspMap, settings: &Settings, form: MarginForm) -> Result<M
         MarginForm::UnitFree => 1.0,
     };
     prog.friction_cones(&map.cones, &map.offsets, Some(s), torsion_margin);
-    let sol = prog.solve(settings);
-    match sol.outcome {
-        Outcome::Solved => Ok(Margin {
-            margin: Some(sol.x[s]),
-            force: Some(sol.x[..m].to_vec()),
-            dual_wrench: Some(sol.z[..p].to_vec()),
-        }),
-        Outcome::Infeasible => Ok(Margin {
-            margin: None,
-            force: None,
-            dual_wrench: Some(sol.z[..p].to_vec()),
-        }),
-        Outcome::Failed => Err(format!(
-            "the conic solver did not converge on the margin program ({} iterations)",
-            sol.iterations
-        )),
-    }
+    prog
 }

@@ -132,16 +132,23 @@ impl Program {
         }
     }
 
-    pub fn solve(&self, settings: &Settings) -> Solution {
+    /// Build clarabel's solver for this program (its setup: KKT assembly, ordering,
+    /// symbolic factorisation). `None` when clarabel refuses the data.
+    pub fn setup(&self, settings: &Settings) -> Option<DefaultSolver<f64>> {
+        self.setup_with(solver_settings(settings))
+    }
+
+    /// [`Program::setup`] with clarabel's own settings.
+    pub fn setup_with(&self, settings: DefaultSettings<f64>) -> Option<DefaultSolver<f64>> {
         let m = self.b.len();
         let mut colptr = Vec::with_capacity(self.n + 1);
-        let mut rowval = Vec::new();
-        let mut nzval = Vec::new();
+        let nnz = self.cols.iter().map(Vec::len).sum();
+        let mut rowval = Vec::with_capacity(nnz);
+        let mut nzval = Vec::with_capacity(nnz);
         colptr.push(0);
         for col in &self.cols {
-            let mut col = col.clone();
-            col.sort_by_key(|&(r, _)| r);
-            for (r, v) in col {
+            // Rows are pushed in increasing order, so each column is already sorted.
+            for &(r, v) in col {
                 rowval.push(r);
                 nzval.push(v);
             }
@@ -149,16 +156,17 @@ impl Program {
         }
         let a = CscMatrix::new(m, self.n, colptr, rowval, nzval);
         let p = CscMatrix::zeros((self.n, self.n));
-        let failed = || Solution {
-            outcome: Outcome::Failed,
-            x: vec![f64::NAN; self.n],
-            z: vec![f64::NAN; m],
-            iterations: 0,
-        };
-        let Ok(mut solver) =
-            DefaultSolver::new(&p, &self.q, &a, &self.b, &self.cones, solver_settings(settings))
-        else {
-            return failed();
+        DefaultSolver::new(&p, &self.q, &a, &self.b, &self.cones, settings).ok()
+    }
+
+    pub fn solve(&self, settings: &Settings) -> Solution {
+        let Some(mut solver) = self.setup(settings) else {
+            return Solution {
+                outcome: Outcome::Failed,
+                x: vec![f64::NAN; self.n],
+                z: vec![f64::NAN; self.b.len()],
+                iterations: 0,
+            };
         };
         solver.solve();
         let sol = &solver.solution;
