@@ -68,9 +68,42 @@ fn parts(c: &mut Criterion) {
     g.finish();
 }
 
+fn loads(c: &mut Criterion) {
+    let settings = Settings::default();
+    let mut g = c.benchmark_group("load");
+    for k in [4, 256] {
+        let text = sphere_grasp(k, "soft-finger");
+        let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+        let map = GraspMap::new(&grasp);
+        let w = [0.0, 0.0, -9.81, 0.0, 0.0, 0.0];
+        let limits = vec![None; k];
+        g.bench_function(BenchmarkId::new("least_grip", k), |b| {
+            b.iter(|| grasp::loads::least_grip(&map, black_box(&w), &limits, &settings))
+        });
+    }
+    g.finish();
+}
+
+fn quality(c: &mut Criterion) {
+    use grasp::quality::{epsilon, Norm, Sections};
+    let settings = Settings::default();
+    let mut g = c.benchmark_group("epsilon");
+    for k in [3, 4, 8, 16, 64] {
+        let text = sphere_grasp(k, "point-with-friction");
+        let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+        let map = GraspMap::new(&grasp);
+        for (name, norm) in [("l1", Norm::L1), ("linf", Norm::LInf)] {
+            g.bench_function(BenchmarkId::new(name, k), |b| {
+                b.iter(|| epsilon(black_box(&map), Sections::Exact, norm, 1e-3, 2000))
+            });
+        }
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = whole, parts
+    targets = whole, parts, loads, quality
 }
 criterion_main!(benches);

@@ -107,9 +107,7 @@ impl Cone {
         match (self.space, self.kind) {
             (Space::Spatial, ContactType::Frictionless) => &[Force(2)],
             (Space::Spatial, ContactType::PointWithFriction) => &[Force(0), Force(1), Force(2)],
-            (Space::Spatial, ContactType::SoftFinger) => {
-                &[Force(0), Force(1), Force(2), Torque(2)]
-            }
+            (Space::Spatial, ContactType::SoftFinger) => &[Force(0), Force(1), Force(2), Torque(2)],
             (Space::Planar, ContactType::Frictionless) => &[Force(1)],
             // Soft fingers are refused in the plane at validation; treat like point contacts.
             (Space::Planar, _) => &[Force(0), Force(1)],

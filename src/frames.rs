@@ -13,7 +13,7 @@ pub type FrameResult<T> = Result<T, String>;
 pub fn from_quaternion(q: [f64; 4]) -> FrameResult<Matrix3<f64>> {
     let quat = Quaternion::new(q[0], q[1], q[2], q[3]);
     let norm = quat.norm();
-    if !(norm > 1e-12) {
+    if norm.is_nan() || norm <= 1e-12 {
         return Err("must not be the zero quaternion ([w, x, y, z], normalised on read)".into());
     }
     Ok(UnitQuaternion::from_quaternion(quat)
@@ -24,14 +24,22 @@ pub fn from_quaternion(q: [f64; 4]) -> FrameResult<Matrix3<f64>> {
 /// A 3×3 rotation written row by row; must be proper orthonormal within `tol`.
 pub fn from_rows3(rows: [[f64; 3]; 3], tol: f64) -> FrameResult<Matrix3<f64>> {
     let r = Matrix3::from_fn(|i, j| rows[i][j]);
-    check_rotation(r.transpose() * r - Matrix3::identity(), r.determinant(), tol)?;
+    check_rotation(
+        r.transpose() * r - Matrix3::identity(),
+        r.determinant(),
+        tol,
+    )?;
     Ok(r)
 }
 
 /// A 2×2 planar rotation written row by row, embedded in 3-D.
 pub fn from_rows2(rows: [[f64; 2]; 2], tol: f64) -> FrameResult<Matrix3<f64>> {
     let r = Matrix2::from_fn(|i, j| rows[i][j]);
-    check_rotation(r.transpose() * r - Matrix2::identity(), r.determinant(), tol)?;
+    check_rotation(
+        r.transpose() * r - Matrix2::identity(),
+        r.determinant(),
+        tol,
+    )?;
     Ok(embed2(r))
 }
 
@@ -61,7 +69,17 @@ pub fn from_angle(angle: f64) -> Matrix3<f64> {
 }
 
 fn embed2(r: Matrix2<f64>) -> Matrix3<f64> {
-    Matrix3::new(r[(0, 0)], r[(0, 1)], 0.0, r[(1, 0)], r[(1, 1)], 0.0, 0.0, 0.0, 1.0)
+    Matrix3::new(
+        r[(0, 0)],
+        r[(0, 1)],
+        0.0,
+        r[(1, 0)],
+        r[(1, 1)],
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    )
 }
 
 /// Spatial contact frame from an inward normal (theory §2): z = n/|n|; e = the coordinate
@@ -69,7 +87,7 @@ fn embed2(r: Matrix2<f64>) -> Matrix3<f64> {
 pub fn frame_from_normal3(n: [f64; 3]) -> FrameResult<Matrix3<f64>> {
     let n = Vector3::from(n);
     let norm = n.norm();
-    if !(norm > 1e-12) || !norm.is_finite() {
+    if norm.is_nan() || norm <= 1e-12 || !norm.is_finite() {
         return Err("must be a non-zero vector".into());
     }
     let z = n / norm;
@@ -88,7 +106,7 @@ pub fn frame_from_normal3(n: [f64; 3]) -> FrameResult<Matrix3<f64>> {
 pub fn frame_from_normal2(n: [f64; 2]) -> FrameResult<Matrix3<f64>> {
     let n = Vector2::from(n);
     let norm = n.norm();
-    if !(norm > 1e-12) || !norm.is_finite() {
+    if norm.is_nan() || norm <= 1e-12 || !norm.is_finite() {
         return Err("must be a non-zero vector".into());
     }
     let y = n / norm;

@@ -78,11 +78,7 @@ impl GraspMap {
                     } else {
                         full[fr]
                     };
-                    g_u[(r, col)] = if torsion {
-                        full[fr]
-                    } else {
-                        g_n[(r, col)]
-                    };
+                    g_u[(r, col)] = if torsion { full[fr] } else { g_n[(r, col)] };
                 }
             }
         }

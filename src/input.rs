@@ -22,7 +22,9 @@ type Result<T> = std::result::Result<T, InputError>;
 /// Largest grasp file accepted, in bytes (a 10⁵-contact file is about 15 MB).
 pub const MAX_INPUT_BYTES: usize = 64 << 20;
 
-const TOP_KEYS: &[&str] = &["name", "space", "object", "defaults", "contact", "load", "expect"];
+const TOP_KEYS: &[&str] = &[
+    "name", "space", "object", "defaults", "contact", "load", "expect",
+];
 const OBJECT_KEYS: &[&str] = &[
     "position",
     "quaternion",
@@ -45,7 +47,13 @@ const CONTACT_KEYS: &[&str] = &[
     "max_normal_force",
 ];
 const LOAD_KEYS: &[&str] = &["name", "wrench", "mass", "gravity", "center_of_mass"];
-const EXPECT_KEYS: &[&str] = &["force_closure", "rank", "min_margin", "min_epsilon", "holds"];
+const EXPECT_KEYS: &[&str] = &[
+    "force_closure",
+    "rank",
+    "min_margin",
+    "min_epsilon",
+    "holds",
+];
 
 /// Words people write for a key that the format spells otherwise.
 const SYNONYMS: &[(&str, &str)] = &[
@@ -192,7 +200,10 @@ impl Ctx<'_> {
         object_position: &Vector3<f64>,
     ) -> Result<Contact> {
         t.check_keys(CONTACT_KEYS)?;
-        let name = t.get("name").map(|v| string(v, &t.key("name"))).transpose()?;
+        let name = t
+            .get("name")
+            .map(|v| string(v, &t.key("name")))
+            .transpose()?;
         let position = match t.get("position") {
             Some(v) => self.point(v, &t.key("position"))?,
             None => return Err(t.missing("position", "a contact point")),
@@ -286,7 +297,10 @@ impl Ctx<'_> {
 
     fn load(&self, t: &Table, object_rotation: &Matrix3<f64>) -> Result<Load> {
         t.check_keys(LOAD_KEYS)?;
-        let name = t.get("name").map(|v| string(v, &t.key("name"))).transpose()?;
+        let name = t
+            .get("name")
+            .map(|v| string(v, &t.key("name")))
+            .transpose()?;
         let p = self.space.wrench_dim();
         match (t.get("wrench"), t.get("mass")) {
             (Some(_), Some(m)) => Err(InputError::at_key(
@@ -332,12 +346,20 @@ impl Ctx<'_> {
                 let force = object_rotation.transpose() * (g * mass);
                 let torque = c.cross(&force);
                 let full = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
-                let wrench = self.space.wrench_rows().iter().map(|&r| full[r]).collect();
+                // (+ 0.0 turns the −0.0 of a cross product into 0.0 for the report)
+                let wrench = self
+                    .space
+                    .wrench_rows()
+                    .iter()
+                    .map(|&r| full[r] + 0.0)
+                    .collect();
                 Ok(Load { name, wrench })
             }
             (None, None) => Err(t.missing(
                 "wrench",
-                &format!("{p} numbers (force first), or mass (with optional gravity and center_of_mass)"),
+                &format!(
+                    "{p} numbers (force first), or mass (with optional gravity and center_of_mass)"
+                ),
             )),
         }
     }
@@ -645,7 +667,11 @@ fn table<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Table<'a, 'i>> {
 /// `[[contact]]` tables (or an inline array of tables), keyed `contact[i]` from 0.
 fn array_of_tables<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Vec<Table<'a, 'i>>> {
     let DeValue::Array(items) = v.get_ref() else {
-        return Err(type_error(v, key, &format!("an array of tables ([[{key}]])")));
+        return Err(type_error(
+            v,
+            key,
+            &format!("an array of tables ([[{key}]])"),
+        ));
     };
     items
         .iter()
@@ -751,7 +777,10 @@ mod tests {
     #[test]
     fn suggestions() {
         assert_eq!(suggestion("friction", CONTACT_KEYS), "; did you mean `mu`?");
-        assert_eq!(suggestion("postion", CONTACT_KEYS), "; did you mean `position`?");
+        assert_eq!(
+            suggestion("postion", CONTACT_KEYS),
+            "; did you mean `position`?"
+        );
         assert_eq!(suggestion("qqqqqqqq", CONTACT_KEYS), "");
     }
 

@@ -5,11 +5,13 @@
 //! it; [`report`] turns the results into the JSON record. The mathematics is fixed in the
 //! project's theory page (README, "Theory"), whose section numbers the modules cite.
 
+pub mod check;
 pub mod closure;
 pub mod contact;
 pub mod error;
 pub mod frames;
 pub mod grasp_map;
+pub mod hull;
 pub mod input;
 pub mod loads;
 pub mod model;
@@ -79,7 +81,34 @@ pub fn analyze(source: &str, grasp: &Grasp, options: &Options) -> Result<Report,
     let rank = grasp_map::rank(&map, settings);
     let closure = closure::closure(&map, &rank, settings)?;
     let loads = loads::loads(grasp, &map, settings)?;
-    let quality = None;
+    let quality = options.quality.then(|| {
+        // The unresisted wrench, in normalised coordinates, is where W is thinnest.
+        let weak = closure.unresisted_wrench.as_ref().map(|u| {
+            let w: Vec<f64> = u
+                .iter()
+                .enumerate()
+                .map(|(r, &x)| {
+                    if grasp.space.is_torque_row(r) {
+                        x * map.length
+                    } else {
+                        x
+                    }
+                })
+                .collect();
+            grasp_map::unit(&w)
+        });
+        quality::quality(
+            &map,
+            &rank.singular_values,
+            closure.force_closure,
+            weak,
+            &quality::QualityOptions {
+                tolerance: settings.epsilon_tolerance,
+                max_iter: settings.epsilon_max_iter,
+                friction_cone_edges: options.friction_cone_edges,
+            },
+        )
+    });
     Ok(report::report(
         source, grasp, &map, &rank, &closure, loads, quality,
     ))

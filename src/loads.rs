@@ -36,7 +36,11 @@ pub struct LoadResult {
 }
 
 /// Solve every load of the grasp.
-pub fn loads(grasp: &Grasp, map: &GraspMap, settings: &Settings) -> Result<Vec<LoadResult>, String> {
+pub fn loads(
+    grasp: &Grasp,
+    map: &GraspMap,
+    settings: &Settings,
+) -> Result<Vec<LoadResult>, String> {
     grasp
         .loads
         .iter()
@@ -44,7 +48,12 @@ pub fn loads(grasp: &Grasp, map: &GraspMap, settings: &Settings) -> Result<Vec<L
         .collect()
 }
 
-fn hold(grasp: &Grasp, map: &GraspMap, load: &Load, settings: &Settings) -> Result<LoadResult, String> {
+fn hold(
+    grasp: &Grasp,
+    map: &GraspMap,
+    load: &Load,
+    settings: &Settings,
+) -> Result<LoadResult, String> {
     let limits: Vec<Option<f64>> = grasp.contacts.iter().map(|c| c.max_normal_force).collect();
     let limited = limits.iter().any(Option::is_some);
     let mut result = LoadResult {
@@ -62,13 +71,15 @@ fn hold(grasp: &Grasp, map: &GraspMap, load: &Load, settings: &Settings) -> Resu
             result.peak_normal_force = Some(t);
             result.contact_forces = Some(f);
         }
-        None if limited => match least_grip(map, &load.wrench, &vec![None; limits.len()], settings)? {
-            Some((t, _)) => {
-                result.reason = Some(LoadReason::ExceedsForceLimits);
-                result.peak_without_limits = Some(t);
+        None if limited => {
+            match least_grip(map, &load.wrench, &vec![None; limits.len()], settings)? {
+                Some((t, _)) => {
+                    result.reason = Some(LoadReason::ExceedsForceLimits);
+                    result.peak_without_limits = Some(t);
+                }
+                None => result.reason = Some(LoadReason::NotBalanceableInsideCones),
             }
-            None => result.reason = Some(LoadReason::NotBalanceableInsideCones),
-        },
+        }
         None => result.reason = Some(LoadReason::NotBalanceableInsideCones),
     }
     Ok(result)

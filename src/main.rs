@@ -35,6 +35,48 @@ enum Command {
     /// Analyse grasp files: grasp map, rank, force closure (JSON Lines on stdout)
     #[command(after_help = EXAMPLE)]
     Analyze(AnalyzeArgs),
+    /// Check grasp files against the [expect] tables written in them (for CI)
+    #[command(after_help = CHECK_EXAMPLE)]
+    Check(CheckArgs),
+}
+
+const CHECK_EXAMPLE: &str = "\
+Example:
+  $ grasp check grasps/
+  ok grasps/box-point-contacts.toml
+  ok grasps/box-soft-fingers.toml
+  ...
+  7 passed, 0 failed
+
+Exit status: 0 every file passed, 1 some expectation failed, 2 some file was bad.
+A file without [expect] is expected to be force-closure.";
+
+#[derive(clap::Args)]
+struct CheckArgs {
+    /// Grasp files and directories (searched recursively for *.toml)
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<String>,
+    /// Report format
+    #[arg(long, value_enum, default_value_t = FormatName::Brief)]
+    format: FormatName,
+    /// Files analysed at once (default: one per core)
+    #[arg(long, short = 'j', value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    jobs: Option<u32>,
+    /// Relative gap at which ε stops, for files that expect min_epsilon
+    #[arg(long, value_name = "TOL", default_value_t = 1e-3, value_parser = positive_f64)]
+    epsilon_tolerance: f64,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FormatName {
+    /// A line per file, then `N passed, M failed`
+    Brief,
+    /// JUnit XML (one testcase per file)
+    Junit,
+    /// GitHub Actions `::error` annotations
+    Github,
+    /// The analyze records with an `expect` object added (JSON Lines)
+    Json,
 }
 
 #[derive(clap::Args)]
@@ -45,13 +87,131 @@ struct AnalyzeArgs {
     /// Indent the JSON (one object per file, still in input order)
     #[arg(long)]
     pretty: bool,
+    #[command(flatten)]
+    quality: QualityArgs,
+}
+
+#[derive(clap::Args)]
+struct QualityArgs {
+    /// Add the `quality` object: Ferrari–Canny ε (L1 and L∞) on exact cones with proven
+    /// bounds, σ_min, isotropy and ellipsoid volume
+    #[arg(long)]
+    quality: bool,
+    /// Relative gap (upper − lower) / upper at which ε stops
+    #[arg(long, value_name = "TOL", default_value_t = 1e-3, value_parser = positive_f64)]
+    epsilon_tolerance: f64,
+    /// Also compute ε on N-edge inscribed pyramids (`quality.linearized`), as GraspIt! and
+    /// Dex-Net do; implies --quality
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(3..=1024))]
+    friction_cone_edges: Option<u32>,
+}
+
+impl QualityArgs {
+    fn options(&self) -> Options {
+        let mut options = Options::default();
+        options.quality = self.quality || self.friction_cone_edges.is_some();
+        options.settings.epsilon_tolerance = self.epsilon_tolerance;
+        options.friction_cone_edges = self.friction_cone_edges.map(|n| n as usize);
+        options
+    }
+}
+
+fn positive_f64(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+        _ => Err(format!("must be a number > 0, got {s}")),
+    }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Analyze(args) => analyze(args),
+        Command::Check(args) => check(args),
     }
+}
+
+fn check(args: CheckArgs) -> ExitCode {
+    use grasp::check::{self, Summary};
+    use rayon::prelude::*;
+    use std::io::IsTerminal;
+
+    let mut options = Options::default();
+    options.settings.epsilon_tolerance = args.epsilon_tolerance;
+    let name = match args.format {
+        FormatName::Brief => "brief",
+        FormatName::Junit => "junit",
+        FormatName::Github => "github",
+        FormatName::Json => "json",
+    };
+    let mut format = check::format::by_name(name).expect("every format name has a format");
+    let (files, missing) = check::collect(&args.paths);
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.jobs {
+        pool = pool.num_threads(n as usize);
+    }
+    let Ok(pool) = pool.build() else {
+        eprintln!("error: cannot start worker threads");
+        return ExitCode::from(2);
+    };
+    let progress = (std::io::stderr().is_terminal() && files.len() >= 200).then(|| {
+        let bar = indicatif::ProgressBar::new(files.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} files {eta}")
+                .expect("the template is valid"),
+        );
+        bar
+    });
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut summary = Summary::default();
+    let mut emit = |r: &check::FileResult, out: &mut dyn Write, summary: &mut Summary| {
+        summary.add(r);
+        if let check::Outcome::Error(e) = &r.outcome {
+            if !matches!(args.format, FormatName::Brief) {
+                eprintln!("{}", e.human());
+            }
+        }
+        format.file(r, out)
+    };
+    for r in &missing {
+        if emit(r, &mut out, &mut summary).is_err() {
+            return ExitCode::from(2);
+        }
+    }
+    // Analysed in parallel in chunks, reported in sorted path order.
+    for chunk in files.chunks(256) {
+        let results: Vec<check::FileResult> = pool.install(|| {
+            chunk
+                .par_iter()
+                .map(|path| match read_input(path) {
+                    Ok(bytes) => check::check_file(path, &bytes, &options),
+                    Err(message) => check::FileResult {
+                        path: path.clone(),
+                        outcome: check::Outcome::Error(grasp::report::ErrorRecord::new(
+                            path,
+                            &grasp::InputError::new(message),
+                        )),
+                    },
+                })
+                .collect()
+        });
+        for r in &results {
+            if emit(r, &mut out, &mut summary).is_err() {
+                return ExitCode::from(2);
+            }
+        }
+        if let Some(bar) = &progress {
+            bar.inc(chunk.len() as u64);
+        }
+    }
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+    if format.finish(&summary, &mut out).is_err() || out.flush().is_err() {
+        return ExitCode::from(2);
+    }
+    ExitCode::from(summary.exit_code())
 }
 
 fn read_input(path: &str) -> Result<Vec<u8>, String> {
@@ -70,7 +230,7 @@ fn read_input(path: &str) -> Result<Vec<u8>, String> {
 
 fn analyze(args: AnalyzeArgs) -> ExitCode {
     use rayon::prelude::*;
-    let options = Options::default();
+    let options = args.quality.options();
     if args.files.iter().filter(|f| *f == "-").count() > 1 {
         eprintln!("error: `-` (standard input) can be given only once");
         return ExitCode::from(2);

@@ -3,8 +3,7 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
-    SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
 use crate::contact::{Block, Cone};
@@ -69,9 +68,8 @@ impl Program {
     fn push_cone(&mut self, cone: SupportedConeT<f64>) {
         use SupportedConeT::*;
         match (self.cones.last_mut(), &cone) {
-            (Some(ZeroConeT(k)), ZeroConeT(d)) | (Some(NonnegativeConeT(k)), NonnegativeConeT(d)) => {
-                *k += d
-            }
+            (Some(ZeroConeT(k)), ZeroConeT(d))
+            | (Some(NonnegativeConeT(k)), NonnegativeConeT(d)) => *k += d,
             _ => self.cones.push(cone),
         }
     }

@@ -27,8 +27,16 @@ wrench = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
 fn refused(text: &str, key: &str, words: &str) {
     let e = analyze_err(text);
     assert_eq!(e.error.key.as_deref(), Some(key), "{}", e.error.message);
-    assert!(e.error.message.contains(words), "{:?} lacks {words:?}", e.error.message);
-    assert!(e.error.line.is_some() && e.error.column.is_some(), "{}", e.error.message);
+    assert!(
+        e.error.message.contains(words),
+        "{:?} lacks {words:?}",
+        e.error.message
+    );
+    assert!(
+        e.error.line.is_some() && e.error.column.is_some(),
+        "{}",
+        e.error.message
+    );
 }
 
 const C: &str = "[[contact]]\ntype = \"point-with-friction\"\nmu = 0.5\nposition = [0, 1, 0]\n";
@@ -41,70 +49,210 @@ fn the_good_file_is_good() {
 
 #[test]
 fn values_out_of_range() {
-    refused(&format!("{C}normal = [0, -1, 0]\nmu = 0\n").replace("mu = 0.5\n", ""), "contact[0].mu", "> 0");
-    refused(&GOOD.replace("gamma = 0.2", "gamma = -1"), "defaults.gamma", "> 0");
-    refused(&GOOD.replace("position = [0.0, 0.0, 0.0]\n", "characteristic_length = 0\n"), "object.characteristic_length", "> 0");
-    refused(&format!("{C}normal = [0, 0, 0]\n"), "contact[0].normal", "non-zero");
-    refused(&GOOD.replace("quaternion = [1.0, 0.0, 0.0, 0.0]", "quaternion = [0, 0, 0, 0]"), "object.quaternion", "zero");
-    refused(&format!("{C}rotation = [[1, 0, 0], [0, 1, 0], [0, 0, -1]]\n"), "contact[0].rotation", "det");
-    refused(&format!("{C}normal = [0, -1, 0]\nmax_normal_force = -3\n"), "contact[0].max_normal_force", "> 0");
+    refused(
+        &format!("{C}normal = [0, -1, 0]\nmu = 0\n").replace("mu = 0.5\n", ""),
+        "contact[0].mu",
+        "> 0",
+    );
+    refused(
+        &GOOD.replace("gamma = 0.2", "gamma = -1"),
+        "defaults.gamma",
+        "> 0",
+    );
+    refused(
+        &GOOD.replace(
+            "position = [0.0, 0.0, 0.0]\n",
+            "characteristic_length = 0\n",
+        ),
+        "object.characteristic_length",
+        "> 0",
+    );
+    refused(
+        &format!("{C}normal = [0, 0, 0]\n"),
+        "contact[0].normal",
+        "non-zero",
+    );
+    refused(
+        &GOOD.replace(
+            "quaternion = [1.0, 0.0, 0.0, 0.0]",
+            "quaternion = [0, 0, 0, 0]",
+        ),
+        "object.quaternion",
+        "zero",
+    );
+    refused(
+        &format!("{C}rotation = [[1, 0, 0], [0, 1, 0], [0, 0, -1]]\n"),
+        "contact[0].rotation",
+        "det",
+    );
+    refused(
+        &format!("{C}normal = [0, -1, 0]\nmax_normal_force = -3\n"),
+        "contact[0].max_normal_force",
+        "> 0",
+    );
 }
 
 #[test]
 fn nan_and_infinity() {
-    refused(&GOOD.replace("mu = 0.5", "mu = nan"), "defaults.mu", "finite");
-    refused(&GOOD.replace("position = [0.0, 1.0, 0.0]", "position = [0.0, inf, 0.0]"), "contact[1].position[1]", "finite");
-    refused(&GOOD.replace("-1.0, 0.0, 0.0, 0.0]", "-inf, 0.0, 0.0, 0.0]"), "load[0].wrench[2]", "finite");
+    refused(
+        &GOOD.replace("mu = 0.5", "mu = nan"),
+        "defaults.mu",
+        "finite",
+    );
+    refused(
+        &GOOD.replace("position = [0.0, 1.0, 0.0]", "position = [0.0, inf, 0.0]"),
+        "contact[1].position[1]",
+        "finite",
+    );
+    refused(
+        &GOOD.replace("-1.0, 0.0, 0.0, 0.0]", "-inf, 0.0, 0.0, 0.0]"),
+        "load[0].wrench[2]",
+        "finite",
+    );
 }
 
 #[test]
 fn wrong_shapes_and_types() {
-    refused(&format!("{C}normal = [0, -1]\n"), "contact[0].normal", "3 numbers");
-    refused(&format!("{C}normal = \"up\"\n"), "contact[0].normal", "array of 3 numbers");
-    refused(&format!("{C}normal = [0, \"a\", 0]\n"), "contact[0].normal[1]", "number");
-    refused(&format!("{C}rotation = [[1, 0, 0], [0, 1, 0]]\n"), "contact[0].rotation", "3 rows");
-    refused(&GOOD.replace("mu = 0.5", "mu = \"high\""), "defaults.mu", "number");
-    refused(&GOOD.replace("name = \"box\"", "name = 3"), "name", "string");
-    refused(&GOOD.replace("[0.0, 0.0, -1.0, 0.0, 0.0, 0.0]", "[0.0, 0.0, -1.0]"), "load[0].wrench", "6 numbers");
+    refused(
+        &format!("{C}normal = [0, -1]\n"),
+        "contact[0].normal",
+        "3 numbers",
+    );
+    refused(
+        &format!("{C}normal = \"up\"\n"),
+        "contact[0].normal",
+        "array of 3 numbers",
+    );
+    refused(
+        &format!("{C}normal = [0, \"a\", 0]\n"),
+        "contact[0].normal[1]",
+        "number",
+    );
+    refused(
+        &format!("{C}rotation = [[1, 0, 0], [0, 1, 0]]\n"),
+        "contact[0].rotation",
+        "3 rows",
+    );
+    refused(
+        &GOOD.replace("mu = 0.5", "mu = \"high\""),
+        "defaults.mu",
+        "number",
+    );
+    refused(
+        &GOOD.replace("name = \"box\"", "name = 3"),
+        "name",
+        "string",
+    );
+    refused(
+        &GOOD.replace("[0.0, 0.0, -1.0, 0.0, 0.0, 0.0]", "[0.0, 0.0, -1.0]"),
+        "load[0].wrench",
+        "6 numbers",
+    );
     refused("contact = 3\n", "contact", "array of tables");
 }
 
 #[test]
 fn orientation_rules() {
-    refused(&format!("{C}\n"), "contact[0]", "exactly one of normal, rotation or quaternion");
-    refused(&format!("{C}normal = [0, -1, 0]\nquaternion = [1, 0, 0, 0]\n"), "contact[0].quaternion", "conflicts with normal");
+    refused(
+        &format!("{C}\n"),
+        "contact[0]",
+        "exactly one of normal, rotation or quaternion",
+    );
+    refused(
+        &format!("{C}normal = [0, -1, 0]\nquaternion = [1, 0, 0, 0]\n"),
+        "contact[0].quaternion",
+        "conflicts with normal",
+    );
     refused(&format!("{C}angle = 1.0\n"), "contact[0].angle", "planar");
-    refused(&format!("space = \"planar\"\n{}", C.replace("[0, 1, 0]", "[0, 1]") + "quaternion = [1, 0, 0, 0]\n"), "contact[0].quaternion", "spatial");
+    refused(
+        &format!(
+            "space = \"planar\"\n{}",
+            C.replace("[0, 1, 0]", "[0, 1]") + "quaternion = [1, 0, 0, 0]\n"
+        ),
+        "contact[0].quaternion",
+        "spatial",
+    );
 }
 
 #[test]
 fn enumerations() {
-    refused(&GOOD.replace("type = \"soft-finger\"", "type = \"soft\""), "defaults.type", "soft-finger");
-    refused(&format!("space = \"3d\"\n{GOOD}"), "space", "\"spatial\" or \"planar\"");
-    refused(&format!("{C}normal = [0, -1, 0]\nframe = \"camera\"\n"), "contact[0].frame", "\"object\" or \"world\"");
+    refused(
+        &GOOD.replace("type = \"soft-finger\"", "type = \"soft\""),
+        "defaults.type",
+        "soft-finger",
+    );
+    refused(
+        &format!("space = \"3d\"\n{GOOD}"),
+        "space",
+        "\"spatial\" or \"planar\"",
+    );
+    refused(
+        &format!("{C}normal = [0, -1, 0]\nframe = \"camera\"\n"),
+        "contact[0].frame",
+        "\"object\" or \"world\"",
+    );
 }
 
 #[test]
 fn missing_keys() {
     refused(&GOOD.replace("mu = 0.5\n", ""), "contact[0].mu", "required");
-    refused(&GOOD.replace("type = \"soft-finger\"\n", ""), "contact[0].type", "required");
-    refused("[[contact]]\ntype = \"frictionless\"\nnormal = [0, 0, 1]\n", "contact[0].position", "required");
-    refused(&GOOD.replace("wrench = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]\n", "name = \"nothing\"\n"), "load[0].wrench", "required");
+    refused(
+        &GOOD.replace("type = \"soft-finger\"\n", ""),
+        "contact[0].type",
+        "required",
+    );
+    refused(
+        "[[contact]]\ntype = \"frictionless\"\nnormal = [0, 0, 1]\n",
+        "contact[0].position",
+        "required",
+    );
+    refused(
+        &GOOD.replace(
+            "wrench = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]\n",
+            "name = \"nothing\"\n",
+        ),
+        "load[0].wrench",
+        "required",
+    );
 }
 
 #[test]
 fn unknown_keys_suggest_the_nearest() {
-    refused(&format!("{C}normal = [0, -1, 0]\nfriction = 0.4\n"), "contact[0].friction", "did you mean `mu`");
-    refused(&format!("{C}normal = [0, -1, 0]\npostion = [0, 0, 0]\n"), "contact[0].postion", "did you mean `position`");
-    refused(&format!("spcae = \"planar\"\n{GOOD}"), "spcae", "did you mean `space`");
-    refused(&GOOD.replace("[defaults]", "[defaults]\ngama = 0.1"), "defaults.gama", "did you mean `gamma`");
-    refused(&format!("{GOOD}[expect]\nforce_closure = true\nmargin = 0.1\n"), "expect.margin", "did you mean `min_margin`");
+    refused(
+        &format!("{C}normal = [0, -1, 0]\nfriction = 0.4\n"),
+        "contact[0].friction",
+        "did you mean `mu`",
+    );
+    refused(
+        &format!("{C}normal = [0, -1, 0]\npostion = [0, 0, 0]\n"),
+        "contact[0].postion",
+        "did you mean `position`",
+    );
+    refused(
+        &format!("spcae = \"planar\"\n{GOOD}"),
+        "spcae",
+        "did you mean `space`",
+    );
+    refused(
+        &GOOD.replace("[defaults]", "[defaults]\ngama = 0.1"),
+        "defaults.gama",
+        "did you mean `gamma`",
+    );
+    refused(
+        &format!("{GOOD}[expect]\nforce_closure = true\nmargin = 0.1\n"),
+        "expect.margin",
+        "did you mean `min_margin`",
+    );
 }
 
 #[test]
 fn keys_that_do_not_apply() {
     refused("[[contact]]\ntype = \"frictionless\"\nmu = 0.3\nposition = [0, 0, 1]\nnormal = [0, 0, -1]\n", "contact[0].mu", "no meaning");
-    refused(&format!("{C}normal = [0, -1, 0]\ngamma = 0.1\n"), "contact[0].gamma", "no meaning");
+    refused(
+        &format!("{C}normal = [0, -1, 0]\ngamma = 0.1\n"),
+        "contact[0].gamma",
+        "no meaning",
+    );
 }
 
 #[test]
@@ -119,7 +267,11 @@ fn soft_fingers_do_not_exist_in_the_plane() {
 #[test]
 fn syntax_errors_carry_a_location() {
     let e = analyze_err("[[contact]]\nposition = [0, 1\n");
-    assert!(e.error.message.starts_with("invalid TOML"), "{}", e.error.message);
+    assert!(
+        e.error.message.starts_with("invalid TOML"),
+        "{}",
+        e.error.message
+    );
     assert!(e.error.line.is_some());
 }
 
@@ -145,7 +297,12 @@ fn many_contacts_are_analysed() {
     for i in 0..k {
         let a = i as f64 * std::f64::consts::TAU / k as f64;
         let (s, c) = a.sin_cos();
-        text += &format!("[[contact]]\nposition = [{c}, {s}, {}]\nnormal = [{}, {}, 0.0]\n", (i % 7) as f64 * 0.1 - 0.3, -c, -s);
+        text += &format!(
+            "[[contact]]\nposition = [{c}, {s}, {}]\nnormal = [{}, {}, 0.0]\n",
+            (i % 7) as f64 * 0.1 - 0.3,
+            -c,
+            -s
+        );
     }
     let rec = analyze_text(&text);
     assert_eq!(rec.contacts.len(), k);

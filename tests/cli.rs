@@ -10,7 +10,11 @@ fn grasp() -> Command {
 }
 
 fn lines(out: &[u8]) -> Vec<String> {
-    String::from_utf8(out.to_vec()).unwrap().lines().map(String::from).collect()
+    String::from_utf8(out.to_vec())
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect()
 }
 
 const BOX: &str = "grasps/box-soft-fingers.toml";
@@ -18,7 +22,10 @@ const PINCH: &str = "grasps/box-point-contacts.toml";
 
 #[test]
 fn analyze_prints_one_json_line_per_file_in_order() {
-    let out = grasp().args(["analyze", PINCH, BOX, PINCH]).assert().success();
+    let out = grasp()
+        .args(["analyze", PINCH, BOX, PINCH])
+        .assert()
+        .success();
     let out = out.get_output();
     let l = lines(&out.stdout);
     assert_eq!(l.len(), 3);
@@ -33,7 +40,12 @@ fn analyze_prints_one_json_line_per_file_in_order() {
 #[test]
 fn a_bad_file_is_reported_and_the_batch_goes_on() {
     let out = grasp()
-        .args(["analyze", "tests/conformance/bad/negative-mu.toml", BOX, "no/such/file.toml"])
+        .args([
+            "analyze",
+            "tests/conformance/bad/negative-mu.toml",
+            BOX,
+            "no/such/file.toml",
+        ])
         .assert()
         .code(2);
     let out = out.get_output();
@@ -57,7 +69,11 @@ fn a_bad_file_is_reported_and_the_batch_goes_on() {
 #[test]
 fn stdin_is_read_with_a_dash() {
     let text = std::fs::read_to_string(BOX).unwrap();
-    let out = grasp().args(["analyze", "-"]).write_stdin(text).assert().success();
+    let out = grasp()
+        .args(["analyze", "-"])
+        .write_stdin(text)
+        .assert()
+        .success();
     let l = lines(&out.get_output().stdout);
     let rec: Rec = serde_json::from_str(&l[0]).unwrap();
     assert_eq!(rec.source, "-");
@@ -66,7 +82,10 @@ fn stdin_is_read_with_a_dash() {
 
 #[test]
 fn pretty_indents_but_stays_json() {
-    let out = grasp().args(["analyze", "--pretty", BOX]).assert().success();
+    let out = grasp()
+        .args(["analyze", "--pretty", BOX])
+        .assert()
+        .success();
     let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
     assert!(text.lines().count() > 10);
     let rec: Rec = serde_json::from_str(&text).unwrap();
@@ -89,8 +108,15 @@ fn every_example_analyses() {
 fn usage_errors_exit_2() {
     grasp().assert().code(2);
     grasp().arg("analyze").assert().code(2);
-    grasp().args(["analyze", "--no-such-flag", BOX]).assert().code(2);
-    grasp().args(["analyze", "-", "-"]).write_stdin("").assert().code(2);
+    grasp()
+        .args(["analyze", "--no-such-flag", BOX])
+        .assert()
+        .code(2);
+    grasp()
+        .args(["analyze", "-", "-"])
+        .write_stdin("")
+        .assert()
+        .code(2);
 }
 
 #[test]
@@ -98,17 +124,26 @@ fn help_shows_a_worked_example_and_version_works() {
     for args in [vec!["--help"], vec!["analyze", "--help"]] {
         let out = grasp().args(&args).assert().success();
         let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
-        assert!(text.contains("Example") && text.contains("grasp analyze"), "{text}");
+        assert!(
+            text.contains("Example") && text.contains("grasp analyze"),
+            "{text}"
+        );
     }
     let out = grasp().arg("--version").assert().success();
-    assert!(String::from_utf8(out.get_output().stdout.clone()).unwrap().starts_with("grasp "));
+    assert!(String::from_utf8(out.get_output().stdout.clone())
+        .unwrap()
+        .starts_with("grasp "));
 }
 
 #[test]
 fn the_help_example_is_true() {
     // The example in --help claims rank 6, force-closure and margin 0.1 for that pinch.
     let text = "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 0.2\n[[contact]]\nposition = [0.0, -1.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n[[contact]]\nposition = [0.0, 1.0, 0.0]\nnormal = [0.0, -1.0, 0.0]\n";
-    let out = grasp().args(["analyze", "-"]).write_stdin(text).assert().success();
+    let out = grasp()
+        .args(["analyze", "-"])
+        .write_stdin(text)
+        .assert()
+        .success();
     let rec: Rec = serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap();
     assert_eq!(rec.rank, 6);
     assert!(rec.force_closure);

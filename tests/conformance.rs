@@ -49,7 +49,11 @@ fn grasp_map_rank_and_verdict() {
         let rec = analyze_text(&toml);
         assert_eq!(rec.rank, e.rank, "{}", e.case);
         assert_eq!(rec.force_closure, e.force_closure, "{}", e.case);
-        assert!(close(rec.characteristic_length, e.characteristic_length, 1e-12), "{}", e.case);
+        assert!(
+            close(rec.characteristic_length, e.characteristic_length, 1e-12),
+            "{}",
+            e.case
+        );
         assert_eq!(rec.grasp_map.len(), e.grasp_map.len());
         for (row, erow) in rec.grasp_map.iter().zip(&e.grasp_map) {
             assert_eq!(row.len(), erow.len(), "{}", e.case);
@@ -57,7 +61,12 @@ fn grasp_map_rank_and_verdict() {
                 assert!((a - b).abs() < 1e-9, "{}: G entry {a} vs {b}", e.case);
             }
         }
-        assert_eq!(rec.singular_values.len(), e.singular_values_scaled.len(), "{}", e.case);
+        assert_eq!(
+            rec.singular_values.len(),
+            e.singular_values_scaled.len(),
+            "{}",
+            e.case
+        );
         for (a, b) in rec.singular_values.iter().zip(&e.singular_values_scaled) {
             assert!((a - b).abs() < 1e-9, "{}: σ {a} vs {b}", e.case);
         }
@@ -144,7 +153,12 @@ fn bad_files_are_refused_naming_the_key() {
     ] {
         let text = std::fs::read_to_string(dir().join("bad").join(file)).unwrap();
         let err = analyze_err(&text);
-        assert_eq!(err.error.key.as_deref(), key, "{file}: {}", err.error.message);
+        assert_eq!(
+            err.error.key.as_deref(),
+            key,
+            "{file}: {}",
+            err.error.message
+        );
         assert!(err.error.line.is_some(), "{file}: a line is known");
         if let Some(k) = key {
             assert!(err.error.message.starts_with(k), "{}", err.error.message);

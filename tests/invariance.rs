@@ -29,7 +29,13 @@ fn contact() -> impl Strategy<Value = C> {
             let r = (1.0 - z * z).sqrt();
             let p = [r * phi.cos(), r * phi.sin(), z];
             let n = [-p[0] + noise[0], -p[1] + noise[1], -p[2] + noise[2]];
-            C { p, n, kind, mu, gamma }
+            C {
+                p,
+                n,
+                kind,
+                mu,
+                gamma,
+            }
         })
 }
 
@@ -38,7 +44,13 @@ fn grasp() -> impl Strategy<Value = Vec<C>> {
 }
 
 fn fmt(v: &[f64]) -> String {
-    format!("[{}]", v.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", "))
+    format!(
+        "[{}]",
+        v.iter()
+            .map(|x| format!("{x:e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
 }
 
 fn toml(cs: &[C], header: &str, world: bool) -> String {
@@ -68,9 +80,21 @@ fn rot(q: [f64; 4]) -> [[f64; 3]; 3] {
     let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
     let [w, x, y, z] = q.map(|v| v / n);
     [
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
     ]
 }
 

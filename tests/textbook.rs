@@ -21,7 +21,13 @@ rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
         m = -r
     )
     .replace(
-        if kind == "frictionless" { "mu = 0.5\ngamma = 0.2\n" } else if kind == "point-with-friction" { "gamma = 0.2\n" } else { "\u{0}" },
+        if kind == "frictionless" {
+            "mu = 0.5\ngamma = 0.2\n"
+        } else if kind == "point-with-friction" {
+            "gamma = 0.2\n"
+        } else {
+            "\u{0}"
+        },
         "",
     )
 }
@@ -29,7 +35,12 @@ rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
 fn assert_matrix(got: &[Vec<f64>], want: &[[f64; 8]], cols: usize) {
     for (r, row) in want.iter().enumerate() {
         for c in 0..cols {
-            assert!((got[r][c] - row[c]).abs() < 1e-12, "G[{r}][{c}] = {} ≠ {}", got[r][c], row[c]);
+            assert!(
+                (got[r][c] - row[c]).abs() < 1e-12,
+                "G[{r}][{c}] = {} ≠ {}",
+                got[r][c],
+                row[c]
+            );
         }
     }
 }
@@ -114,7 +125,10 @@ normal = [-1.0, 0.0]
     assert!(rec.force_closure);
     // Squeeze 1/2 each: |f_t| ≤ μ f_n − s gives s* = μ/2.
     assert!((rec.closure.margin.unwrap() - 0.15).abs() < 1e-6);
-    assert_eq!(rec.contacts[0].rotation, vec![vec![0.0, 1.0], vec![-1.0, 0.0]]);
+    assert_eq!(
+        rec.contacts[0].rotation,
+        vec![vec![0.0, 1.0], vec![-1.0, 0.0]]
+    );
     check_certificate(&rec);
 }
 
@@ -147,7 +161,11 @@ normal = [-1.0, 0.0]
 
 #[test]
 fn seven_frictionless_contacts_give_form_closure() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/grasps/form-closure-7.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/grasps/form-closure-7.toml"
+    ))
+    .unwrap();
     let rec = analyze_text(&text);
     assert!(rec.force_closure);
     assert_eq!(rec.rank, 6);
@@ -160,7 +178,11 @@ fn seven_frictionless_contacts_give_form_closure() {
 #[test]
 fn six_frictionless_contacts_never_close() {
     // p + 1 = 7 frictionless contacts are necessary: drop one from the form-closure cube.
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/grasps/form-closure-7.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/grasps/form-closure-7.toml"
+    ))
+    .unwrap();
     let cut = text.rfind("[[contact]]").unwrap();
     let end = text.find("[expect]").unwrap();
     let six = format!("{}{}", &text[..cut], &text[end..]);
@@ -185,12 +207,19 @@ fn full_rank_without_internal_force_gets_a_dual_certificate() {
     // Six frictionless contacts with an invertible 6×6 G: G f = 0 forces f = 0, so no
     // internal force exists at all (margin null) although the rank is full; the
     // certificate comes from the solver's infeasibility proof.
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/grasps/form-closure-7.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/grasps/form-closure-7.toml"
+    ))
+    .unwrap();
     let cut = text.rfind("[[contact]]").unwrap();
     let rec = analyze_text(&text[..cut]);
     assert_eq!(rec.rank, 6);
     assert_eq!(rec.closure.margin, None);
-    assert_eq!(rec.closure.reason.as_deref(), Some("no-internal-force-inside-cones"));
+    assert_eq!(
+        rec.closure.reason.as_deref(),
+        Some("no-internal-force-inside-cones")
+    );
     check_certificate(&rec);
 }
 

@@ -114,7 +114,11 @@ pub fn contact_dot(rec: &Rec, i: usize, u: &[f64]) -> Vec<f64> {
     rec.contacts[i]
         .columns
         .iter()
-        .map(|&j| (0..rec.wrench_dim).map(|r| rec.grasp_map[r][j] * u[r]).sum())
+        .map(|&j| {
+            (0..rec.wrench_dim)
+                .map(|r| rec.grasp_map[r][j] * u[r])
+                .sum()
+        })
         .collect()
 }
 
@@ -155,7 +159,11 @@ pub fn check_certificate(rec: &Rec) {
         assert!(rec.closure.unresisted_wrench.is_none());
         assert!(rec.closure.reason.is_none());
     } else {
-        let u = rec.closure.unresisted_wrench.as_ref().expect("unresisted wrench");
+        let u = rec
+            .closure
+            .unresisted_wrench
+            .as_ref()
+            .expect("unresisted wrench");
         let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
         assert!((norm - 1.0).abs() < 1e-9, "unit wrench, |u| = {norm}");
         // u · G_i f ≥ 0 on every cone, so −u is never produced by contact forces.
@@ -167,7 +175,12 @@ pub fn check_certificate(rec: &Rec) {
             if let Some(k) = k {
                 slack -= c.gamma.unwrap() * a[k].abs();
             }
-            assert!(slack > -1e-7, "contact {i}: dual-cone slack {slack} for u = {u:?}, margin {:?}, {:?}", rec.closure.margin, rec.contacts);
+            assert!(
+                slack > -1e-7,
+                "contact {i}: dual-cone slack {slack} for u = {u:?}, margin {:?}, {:?}",
+                rec.closure.margin,
+                rec.contacts
+            );
         }
         if rec.closure.reason.as_deref() == Some("rank-deficient") {
             for i in 0..rec.contacts.len() {
@@ -176,7 +189,10 @@ pub fn check_certificate(rec: &Rec) {
                 }
             }
         } else {
-            assert_eq!(rec.closure.reason.as_deref(), Some("no-internal-force-inside-cones"));
+            assert_eq!(
+                rec.closure.reason.as_deref(),
+                Some("no-internal-force-inside-cones")
+            );
         }
     }
 }

@@ -1,0 +1,282 @@
+//! `grasp check`: every format, exit statuses, directories, ordering.
+
+use assert_cmd::Command;
+use std::fs;
+use std::path::Path;
+
+fn grasp() -> Command {
+    Command::cargo_bin("grasp").unwrap()
+}
+
+const CLOSED: &str = "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 0.2\n\
+[[contact]]\nposition = [0.0, -1.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n\
+[[contact]]\nposition = [0.0, 1.0, 0.0]\nnormal = [0.0, -1.0, 0.0]\n";
+
+fn pinch() -> String {
+    CLOSED
+        .replace("soft-finger", "point-with-friction")
+        .replace("gamma = 0.2\n", "")
+}
+
+/// A tree: a/ok.toml (closed, no [expect]), a/b/pinch.toml (not closed, expects closure),
+/// a/b/c/open.toml (expects what it is), a/notes.txt (skipped), a/bad.toml (bad key).
+fn tree(dir: &Path) {
+    fs::create_dir_all(dir.join("a/b/c")).unwrap();
+    fs::write(dir.join("a/ok.toml"), CLOSED).unwrap();
+    fs::write(
+        dir.join("a/b/pinch.toml"),
+        pinch() + "[expect]\nforce_closure = true\n",
+    )
+    .unwrap();
+    fs::write(
+        dir.join("a/b/c/open.toml"),
+        pinch() + "[expect]\nforce_closure = false\nrank = 5\nmin_margin = 0.2\n",
+    )
+    .unwrap();
+    fs::write(dir.join("a/notes.txt"), "not a grasp").unwrap();
+    fs::write(
+        dir.join("a/bad.toml"),
+        CLOSED.replace("mu = 0.5", "friction = 0.5"),
+    )
+    .unwrap();
+}
+
+fn stdout(cmd: &mut Command, code: i32) -> String {
+    let out = cmd.assert().code(code);
+    String::from_utf8(out.get_output().stdout.clone()).unwrap()
+}
+
+#[test]
+fn brief_format_and_exit_status() {
+    let t = tempfile::tempdir().unwrap();
+    tree(t.path());
+    let a = t.path().join("a");
+    let text = stdout(grasp().current_dir(t.path()).args(["check", "a"]), 2);
+    let lines: Vec<&str> = text.lines().collect();
+    // sorted path order, notes.txt skipped
+    assert_eq!(lines.len(), 5, "{text}");
+    assert!(lines[0].starts_with("ok a/b/c/open.toml"), "{text}");
+    assert!(lines[1].starts_with("FAIL a/b/pinch.toml: expected force_closure = true, got false (rank 5 < 6; unresisted wrench [0, 0, 0, 0, "), "{text}");
+    assert!(
+        lines[2].starts_with("ERROR a/bad.toml:3:1: defaults.friction is not a known key"),
+        "{text}"
+    );
+    assert_eq!(lines[3], "ok a/ok.toml");
+    assert_eq!(lines[4], "2 passed, 1 failed, 1 errors");
+    // without the bad file: failures only → 1
+    fs::remove_file(a.join("bad.toml")).unwrap();
+    let text = stdout(grasp().current_dir(t.path()).args(["check", "a"]), 1);
+    assert_eq!(text.lines().last().unwrap(), "2 passed, 1 failed");
+    // all passing → 0
+    fs::remove_file(a.join("b/pinch.toml")).unwrap();
+    let text = stdout(grasp().current_dir(t.path()).args(["check", "a"]), 0);
+    assert_eq!(text.lines().last().unwrap(), "2 passed, 0 failed");
+}
+
+#[test]
+fn runs_are_deterministic_whatever_the_parallelism() {
+    let t = tempfile::tempdir().unwrap();
+    tree(t.path());
+    for i in 0..40 {
+        fs::write(t.path().join(format!("a/b/extra-{i:02}.toml")), CLOSED).unwrap();
+    }
+    let one = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "json", "--jobs", "1", "a"]),
+        2,
+    );
+    let two = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "json", "--jobs", "2", "a"]),
+        2,
+    );
+    let again = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "json", "a"]),
+        2,
+    );
+    assert_eq!(one, two);
+    assert_eq!(one, again);
+}
+
+#[test]
+fn json_format_adds_expect() {
+    let t = tempfile::tempdir().unwrap();
+    tree(t.path());
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "json", "a"]),
+        2,
+    );
+    let recs: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(recs.len(), 4);
+    assert_eq!(recs[0]["source"], "a/b/c/open.toml");
+    assert_eq!(recs[0]["expect"]["passed"], true);
+    assert_eq!(recs[0]["expect"]["checked"]["rank"], 5);
+    assert_eq!(recs[1]["expect"]["passed"], false);
+    assert!(recs[1]["expect"]["failures"][0]
+        .as_str()
+        .unwrap()
+        .starts_with("expected force_closure = true"));
+    assert_eq!(recs[2]["error"]["key"], "defaults.friction");
+    // no [expect]: force closure is what is checked
+    assert_eq!(recs[3]["expect"]["checked"]["force_closure"], true);
+    assert_eq!(recs[3]["rank"], 6);
+}
+
+#[test]
+fn junit_format() {
+    let t = tempfile::tempdir().unwrap();
+    tree(t.path());
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "junit", "a"]),
+        2,
+    );
+    assert!(text.starts_with("<?xml"));
+    assert!(
+        text.contains("<testsuites name=\"grasp check\" tests=\"4\" failures=\"1\" errors=\"1\">"),
+        "{text}"
+    );
+    assert_eq!(text.matches("<testcase ").count(), 4);
+    assert!(text.contains("name=\"a/b/pinch.toml\" file=\"a/b/pinch.toml\">\n      <failure message=\"expected force_closure = true"));
+    assert!(text.contains("<error message=\"defaults.friction is not a known key"));
+    assert!(text.trim_end().ends_with("</testsuites>"));
+}
+
+#[test]
+fn github_format() {
+    let t = tempfile::tempdir().unwrap();
+    tree(t.path());
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "github", "a"]),
+        2,
+    );
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    // failures point at the [expect] table (line 10 of pinch.toml), errors at the bad key
+    assert!(
+        lines[0].starts_with("::error file=a/b/pinch.toml,line=10::expected force_closure = true"),
+        "{text}"
+    );
+    assert!(
+        lines[1].starts_with("::error file=a/bad.toml,line=3::defaults.friction"),
+        "{text}"
+    );
+}
+
+#[test]
+fn expectations_on_margin_epsilon_and_loads() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    fs::write(
+        d.join("margin.toml"),
+        CLOSED.to_string() + "[expect]\nmin_margin = 0.2\n",
+    )
+    .unwrap();
+    fs::write(
+        d.join("eps-ok.toml"),
+        CLOSED.to_string() + "[expect]\nmin_epsilon = 0.19\n",
+    )
+    .unwrap();
+    fs::write(
+        d.join("eps-bad.toml"),
+        CLOSED.to_string() + "[expect]\nmin_epsilon = 0.25\n",
+    )
+    .unwrap();
+    let heavy =
+        CLOSED.to_string() + "max_normal_force = 5.0\n[[load]]\nname = \"brick\"\nmass = 1.0\n";
+    fs::write(
+        d.join("holds.toml"),
+        heavy.replace("max_normal_force = 5.0\n", "") + "[expect]\nholds = true\n",
+    )
+    .unwrap();
+    fs::write(
+        d.join("drops.toml"),
+        heavy.clone() + "[expect]\nholds = true\n",
+    )
+    .unwrap();
+    fs::write(
+        d.join("no-load.toml"),
+        CLOSED.to_string() + "[expect]\nholds = true\n",
+    )
+    .unwrap();
+    fs::write(
+        d.join("typo.toml"),
+        CLOSED.to_string() + "[expect]\nforce_closed = true\n",
+    )
+    .unwrap();
+    let text = stdout(grasp().current_dir(d).args(["check", "."]), 2);
+    let line = |name: &str| {
+        text.lines()
+            .find(|l| l.contains(name))
+            .unwrap_or_else(|| panic!("{name}: {text}"))
+            .to_string()
+    };
+    // box margin is γ/2 = 0.1 (theory §4)
+    assert!(
+        line("margin.toml").starts_with("FAIL ./margin.toml: expected margin ≥ 0.2, got 0.1"),
+        "{text}"
+    );
+    // box ε_L1 is γ/L = 0.2 (theory §5)
+    assert!(line("eps-ok.toml").starts_with("ok "), "{text}");
+    assert!(
+        line("eps-bad.toml").contains("expected epsilon_l1 ≥ 0.25, got lower bound 0.2"),
+        "{text}"
+    );
+    assert!(line("holds.toml").starts_with("ok "), "{text}");
+    // the weight needs 9.81 N per finger (mg / 2μ) > 5 N
+    assert!(
+        line("drops.toml").contains("expected holds = true, got false (\"brick\" not held)"),
+        "{text}"
+    );
+    assert!(
+        line("no-load.toml").starts_with("ERROR")
+            && line("no-load.toml").contains("needs at least one [[load]]"),
+        "{text}"
+    );
+    assert!(
+        line("typo.toml")
+            .contains("expect.force_closed is not a known key; did you mean `force_closure`?"),
+        "{text}"
+    );
+}
+
+#[test]
+fn missing_paths_and_explicit_files() {
+    let t = tempfile::tempdir().unwrap();
+    fs::write(t.path().join("grasp.txt"), CLOSED).unwrap();
+    // an explicitly named file is checked whatever its extension
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "grasp.txt", "nowhere"]),
+        2,
+    );
+    assert!(text.contains("ERROR nowhere: cannot read"), "{text}");
+    assert!(text.contains("ok grasp.txt"), "{text}");
+    grasp().args(["check"]).assert().code(2);
+    grasp()
+        .args(["check", "--format", "xml", "."])
+        .assert()
+        .code(2);
+}
+
+#[test]
+fn the_example_grasps_pass() {
+    let text = stdout(grasp().args(["check", "grasps"]), 0);
+    assert!(
+        text.lines().last().unwrap().ends_with(" passed, 0 failed"),
+        "{text}"
+    );
+}

@@ -1,0 +1,326 @@
+//! Grasp quality (theory §5): ε against hand-computed values and against brute-force
+//! polytopes from fine pyramids inside and outside the exact cones.
+
+mod common;
+
+use common::*;
+use grasp::grasp_map::GraspMap;
+use grasp::hull::Hull;
+use grasp::quality::{epsilon, Norm, Sections};
+use proptest::prelude::*;
+
+fn with_quality() -> grasp::Options {
+    let mut o = options();
+    o.quality = true;
+    o
+}
+
+fn box_soft(gamma: f64, r: f64) -> String {
+    format!(
+        "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = {gamma}\n\
+         [[contact]]\nposition = [0.0, {m}, 0.0]\nnormal = [0.0, 1.0, 0.0]\n\
+         [[contact]]\nposition = [0.0, {r}, 0.0]\nnormal = [0.0, -1.0, 0.0]\n",
+        m = -r
+    )
+}
+
+#[test]
+fn textbook_box_epsilon_is_gamma_over_l() {
+    // The weakest direction is torsion about the line through the contacts: total normal
+    // force 1 resists at most γ of torque, i.e. γ/L in normalised units.
+    for (gamma, r) in [(0.2, 1.0), (0.1, 2.0), (0.001, 0.01)] {
+        let rec = analyze_with(&box_soft(gamma, r), &with_quality());
+        let q = rec.quality.unwrap();
+        let want = gamma / r;
+        assert!(q.epsilon_l1.lower <= want + 1e-12 && want <= q.epsilon_l1.upper + 1e-12);
+        assert!(q.epsilon_l1.upper - q.epsilon_l1.lower <= 1e-3 * q.epsilon_l1.upper);
+        // that direction is pure torque about y
+        let w = &q.epsilon_l1.weakest_wrench;
+        assert!((w[4].abs() - 1.0).abs() < 1e-6, "{w:?}");
+        assert_eq!(q.characteristic_length, r);
+    }
+}
+
+#[test]
+fn planar_rectangle_epsilon_by_hand() {
+    // W_L1 is the tetrahedron (±1, ∓μ, ±μ) (alternate corners of a box), whose faces all
+    // lie μ/√(μ² + 2) from the origin.
+    for mu in [0.05f64, 0.3, 1.0, 2.5] {
+        let text = format!(
+            "space = \"planar\"\n[defaults]\ntype = \"point-with-friction\"\nmu = {mu}\n\
+             [[contact]]\nposition = [-0.5, 0.0]\nnormal = [1.0, 0.0]\n\
+             [[contact]]\nposition = [0.5, 0.0]\nnormal = [-1.0, 0.0]\n"
+        );
+        let q = analyze_with(&text, &with_quality()).quality.unwrap();
+        let want = mu / (mu * mu + 2.0).sqrt();
+        let e = &q.epsilon_l1;
+        assert!(
+            e.lower <= want + 1e-12 && want <= e.upper + 1e-12,
+            "μ = {mu}: {e:?} vs {want}"
+        );
+        assert!((e.value - want).abs() <= 1e-3 * want);
+    }
+}
+
+#[test]
+fn singular_value_measures() {
+    let rec = analyze_with(&box_soft(0.2, 1.0), &with_quality());
+    let q = rec.quality.unwrap();
+    // G_n of the box has all six singular values √2.
+    let s = 2f64.sqrt();
+    assert!((q.min_singular_value - s).abs() < 1e-12);
+    assert!((q.isotropy - 1.0).abs() < 1e-12);
+    assert!((q.ellipsoid_volume - s.powi(6)).abs() < 1e-9);
+}
+
+#[test]
+fn not_force_closure_gives_zero() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/grasps/box-point-contacts.toml"
+    ))
+    .unwrap();
+    let rec = analyze_with(&text, &with_quality());
+    let q = rec.quality.unwrap();
+    for e in [&q.epsilon_l1, &q.epsilon_linf] {
+        assert_eq!((e.value, e.lower, e.upper), (0.0, 0.0, 0.0));
+        assert!((e.weakest_wrench[4].abs() - 1.0).abs() < 1e-9);
+    }
+    assert!(q.min_singular_value.abs() < 1e-12);
+    assert!(q.ellipsoid_volume.abs() < 1e-12);
+}
+
+/// Points of one contact's section polytope: inscribed (`scale` = 1) or circumscribed
+/// (`scale` = 1/cos(π/N)) N-edge pyramid, in normalised wrench coordinates.
+fn section_points(map: &GraspMap, i: usize, n: usize, scale: f64) -> Vec<Vec<f64>> {
+    let cone = &map.cones[i];
+    let p = map.wrench_dim();
+    let cols: Vec<usize> = map.range(i).collect();
+    let mut local: Vec<Vec<f64>> = Vec::new();
+    match cols.len() {
+        1 => local.push(vec![1.0]),
+        2 => {
+            for s in [1.0, -1.0] {
+                local.push(vec![s * cone.mu, 1.0]);
+            }
+        }
+        _ => {
+            for k in 0..n {
+                let (s, c) = (std::f64::consts::TAU * k as f64 / n as f64).sin_cos();
+                let t = [cone.mu * scale * c, cone.mu * scale * s, 1.0];
+                if cols.len() == 4 {
+                    for g in [cone.gamma, -cone.gamma] {
+                        local.push(vec![t[0], t[1], t[2], g]);
+                    }
+                } else {
+                    local.push(t.to_vec());
+                }
+            }
+        }
+    }
+    local
+        .iter()
+        .map(|f| {
+            (0..p)
+                .map(|r| cols.iter().zip(f).map(|(&c, x)| map.g_u[(r, c)] * x).sum())
+                .collect()
+        })
+        .collect()
+}
+
+/// ε of a polytope given by all its points: the hull's nearest facet.
+fn polytope_epsilon(p: usize, points: Vec<Vec<f64>>) -> f64 {
+    let mut hull = Hull::new(p, points).expect("full-dimensional");
+    assert!(hull.contains_all(1e-9));
+    hull.nearest_facet().unwrap().2.max(0.0)
+}
+
+fn brute_force(map: &GraspMap, norm: Norm, n: usize, scale: f64) -> f64 {
+    let p = map.wrench_dim();
+    let k = map.cones.len();
+    let mut points = vec![vec![0.0; p]];
+    match norm {
+        Norm::L1 => {
+            for i in 0..k {
+                points.extend(section_points(map, i, n, scale));
+            }
+        }
+        Norm::LInf => {
+            // Minkowski sum: every sum of one point (or the origin) per contact.
+            for i in 0..k {
+                let mut sec = section_points(map, i, n, scale);
+                sec.push(vec![0.0; p]);
+                let mut next = Vec::new();
+                for a in &points {
+                    for b in &sec {
+                        next.push(a.iter().zip(b).map(|(x, y)| x + y).collect());
+                    }
+                }
+                points = next;
+            }
+        }
+    }
+    polytope_epsilon(p, points)
+}
+
+fn random_grasp(seed: u64, k: usize, kind: &str) -> String {
+    let mut x = seed | 1;
+    let mut rnd = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut s = format!("[defaults]\ntype = \"{kind}\"\nmu = 0.6\ngamma = 0.3\n");
+    if kind == "point-with-friction" {
+        s = s.replace("gamma = 0.3\n", "");
+    }
+    for _ in 0..k {
+        let mut p = [rnd(), rnd(), rnd()];
+        let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        p.iter_mut().for_each(|v| *v /= n);
+        s += &format!(
+            "[[contact]]\nposition = [{}, {}, {}]\nnormal = [{}, {}, {}]\n",
+            p[0],
+            p[1],
+            p[2],
+            -p[0] + 0.3 * rnd(),
+            -p[1] + 0.3 * rnd(),
+            -p[2] + 0.3 * rnd()
+        );
+    }
+    s
+}
+
+fn map_of(text: &str) -> GraspMap {
+    GraspMap::new(&grasp::input::parse_grasp(text, &Default::default()).unwrap())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 8, .. ProptestConfig::default() })]
+
+    #[test]
+    fn l1_bounds_bracket_fine_pyramids(seed in any::<u64>(), k in 3usize..5, soft in any::<bool>()) {
+        let text = random_grasp(seed, k, if soft { "soft-finger" } else { "point-with-friction" });
+        let rec = analyze_text(&text);
+        prop_assume!(rec.force_closure);
+        let map = map_of(&text);
+        let n = 32;
+        let inner = brute_force(&map, Norm::L1, n, 1.0);
+        let outer = brute_force(&map, Norm::L1, n, 1.0 / (std::f64::consts::PI / n as f64).cos());
+        let e = epsilon(&map, Sections::Exact, Norm::L1, 1e-3, 2000);
+        // inner ⊆ exact ⊆ outer, so ε_inner ≤ ε ≤ ε_outer; our bracket holds ε.
+        prop_assert!(e.lower <= outer + 1e-9, "lower {} > outer {}", e.lower, outer);
+        prop_assert!(inner <= e.upper + 1e-9, "inner {} > upper {}", inner, e.upper);
+        prop_assert!(e.upper - e.lower <= 1e-3 * e.upper + 1e-12);
+    }
+}
+
+#[test]
+fn linf_bounds_bracket_fine_pyramids() {
+    let mut tried = 0;
+    for seed in 1..40u64 {
+        let text = random_grasp(seed * 7919, 2, "soft-finger");
+        if !analyze_text(&text).force_closure {
+            continue;
+        }
+        tried += 1;
+        if tried > 2 {
+            break;
+        }
+        let map = map_of(&text);
+        let n = 12;
+        let inner = brute_force(&map, Norm::LInf, n, 1.0);
+        let outer = brute_force(
+            &map,
+            Norm::LInf,
+            n,
+            1.0 / (std::f64::consts::PI / n as f64).cos(),
+        );
+        let e = epsilon(&map, Sections::Exact, Norm::LInf, 1e-3, 2000);
+        assert!(
+            e.lower <= outer + 1e-9 && inner <= e.upper + 1e-9,
+            "{inner} {outer} {e:?}"
+        );
+    }
+    assert!(tried > 0, "some two-finger soft grasp is force-closure");
+}
+
+#[test]
+fn pyramid_mode_matches_its_brute_force_polytope() {
+    let text = (1..100)
+        .map(|seed| random_grasp(seed, 4, "point-with-friction"))
+        .find(|t| analyze_text(t).force_closure)
+        .expect("some random 4-finger grasp is force-closure");
+    let map = map_of(&text);
+    for n in [4, 8] {
+        let exact_polytope = brute_force(&map, Norm::L1, n, 1.0);
+        let e = epsilon(&map, Sections::Pyramid(n), Norm::L1, 1e-6, 5000);
+        assert!(
+            e.lower <= exact_polytope + 1e-9 && exact_polytope <= e.upper + 1e-9,
+            "{n}: {exact_polytope} {e:?}"
+        );
+    }
+    // Linearising shrinks the wrench set: ε on 4-edge pyramids is below the exact ε.
+    let exact = epsilon(&map, Sections::Exact, Norm::L1, 1e-4, 5000);
+    let four = epsilon(&map, Sections::Pyramid(4), Norm::L1, 1e-4, 5000);
+    assert!(four.upper <= exact.upper + 1e-9);
+}
+
+#[test]
+fn epsilon_is_invariant_under_units_and_rigid_moves() {
+    let text = random_grasp(7, 5, "soft-finger");
+    let base = analyze_with(&text, &with_quality()).quality.unwrap();
+    // millimetres: positions × 1000, γ × 1000
+    let mm: String = text
+        .lines()
+        .map(|l| {
+            if let Some(rest) = l.strip_prefix("position = [") {
+                let v: Vec<f64> = rest
+                    .trim_end_matches(']')
+                    .split(", ")
+                    .map(|x| x.parse().unwrap())
+                    .collect();
+                format!(
+                    "position = [{}, {}, {}]",
+                    v[0] * 1e3,
+                    v[1] * 1e3,
+                    v[2] * 1e3
+                )
+            } else if l.starts_with("gamma") {
+                "gamma = 300.0".into()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let scaled = analyze_with(&mm, &with_quality()).quality.unwrap();
+    for (a, b) in [
+        (&base.epsilon_l1, &scaled.epsilon_l1),
+        (&base.epsilon_linf, &scaled.epsilon_linf),
+    ] {
+        assert!(
+            a.lower <= b.upper * (1.0 + 1e-9) && b.lower <= a.upper * (1.0 + 1e-9),
+            "{a:?} vs {b:?}"
+        );
+    }
+}
+
+#[test]
+fn degenerate_and_near_degenerate_grasps_never_fail() {
+    for text in [
+        // two antipodal frictionless contacts: flat wrench set
+        "[defaults]\ntype = \"frictionless\"\n[[contact]]\nposition = [0, 1, 0]\nnormal = [0, -1, 0]\n[[contact]]\nposition = [0, -1, 0]\nnormal = [0, 1, 0]\n".to_string(),
+        // duplicate contacts
+        box_soft(0.2, 1.0) + "[[contact]]\nposition = [0.0, 1.0, 0.0]\nnormal = [0.0, -1.0, 0.0]\n",
+        // barely closed: tiny torsional friction
+        box_soft(1e-9, 1.0),
+    ] {
+        let rec = analyze_with(&text, &with_quality());
+        let q = rec.quality.unwrap();
+        for e in [&q.epsilon_l1, &q.epsilon_linf] {
+            assert!(e.lower <= e.upper && e.lower >= 0.0 && e.value.is_finite(), "{e:?}");
+        }
+    }
+}
