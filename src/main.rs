@@ -108,10 +108,12 @@ struct QualityArgs {
 
 impl QualityArgs {
     fn options(&self) -> Options {
-        let mut options = Options::default();
-        options.quality = self.quality || self.friction_cone_edges.is_some();
+        let mut options = Options {
+            quality: self.quality || self.friction_cone_edges.is_some(),
+            friction_cone_edges: self.friction_cone_edges.map(|n| n as usize),
+            ..Options::default()
+        };
         options.settings.epsilon_tolerance = self.epsilon_tolerance;
-        options.friction_cone_edges = self.friction_cone_edges.map(|n| n as usize);
         options
     }
 }
