@@ -241,28 +241,35 @@ fn analyze(args: AnalyzeArgs) -> ExitCode {
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut bad = false;
     // Files are analysed in parallel in chunks and printed in input order.
+    // Files are analysed and serialised in parallel, in chunks, and printed in input order.
     for chunk in args.files.chunks(512) {
-        let records: Vec<Record> = chunk
+        let lines: Vec<(String, Option<String>)> = chunk
             .par_iter()
-            .map(|path| match read_input(path) {
-                Ok(bytes) => grasp::analyze_bytes(path, &bytes, &options).record,
-                Err(message) => Record::Error(grasp::report::ErrorRecord::new(
-                    path,
-                    &grasp::InputError::new(message),
-                )),
+            .map(|path| {
+                let record = match read_input(path) {
+                    Ok(bytes) => grasp::analyze_bytes(path, &bytes, &options).record,
+                    Err(message) => Record::Error(grasp::report::ErrorRecord::new(
+                        path,
+                        &grasp::InputError::new(message),
+                    )),
+                };
+                let line = if args.pretty {
+                    serde_json::to_string_pretty(&record)
+                } else {
+                    serde_json::to_string(&record)
+                };
+                let human = match &record {
+                    Record::Error(e) => Some(e.human()),
+                    Record::Report(_) => None,
+                };
+                (line.expect("records serialise"), human)
             })
             .collect();
-        for record in &records {
-            if let Record::Error(e) = record {
+        for (line, human) in &lines {
+            if let Some(h) = human {
                 bad = true;
-                eprintln!("{}", e.human());
+                eprintln!("{h}");
             }
-            let line = if args.pretty {
-                serde_json::to_string_pretty(record)
-            } else {
-                serde_json::to_string(record)
-            };
-            let line = line.expect("records serialise");
             if writeln!(out, "{line}").is_err() {
                 return ExitCode::from(2);
             }

@@ -15,6 +15,13 @@ pub struct Settings {
     pub solver_tolerance: f64,
     /// Iteration cap of the conic solver. Default 200.
     pub solver_max_iter: u32,
+    /// Let clarabel rescale rows and columns. The unit-free programs are well scaled, and
+    /// without rescaling a solver reused for another file of the same shape gives exactly
+    /// what a fresh one would. Default false.
+    pub solver_equilibrate: bool,
+    /// clarabel's iterative refinement of each KKT solve. Default false: on these small,
+    /// well-scaled programs it changes results by ~1e-14 and costs a quarter of the time.
+    pub solver_refine: bool,
     /// Relative gap `upper − lower ≤ this · upper` at which ε stops (theory §5). Default 1e-3.
     pub epsilon_tolerance: f64,
     /// Iteration cap of the ε bound refinement. Default 2000.
@@ -29,6 +36,8 @@ impl Default for Settings {
             margin_tolerance: 1e-7,
             solver_tolerance: 1e-9,
             solver_max_iter: 200,
+            solver_equilibrate: false,
+            solver_refine: false,
             epsilon_tolerance: 1e-3,
             epsilon_max_iter: 2000,
         }

@@ -236,3 +236,19 @@ fn world_frame_example_matches_object_frame_example() {
     assert_eq!(a.force_closure, b.force_closure);
     assert!((a.closure.margin.unwrap() - b.closure.margin.unwrap()).abs() < 1e-7);
 }
+
+#[test]
+fn extreme_friction_coefficients_keep_hand_values() {
+    // Planar rectangle: s* = μ/2 for every μ (squeeze 1/2 each, no tangential force).
+    for mu in [1e-4, 1e-2, 10.0, 1e3] {
+        let rec = analyze_text(&format!(
+            "space = \"planar\"\n[defaults]\ntype = \"point-with-friction\"\nmu = {mu}\n\
+             [[contact]]\nposition = [-0.5, 0.0]\nnormal = [1.0, 0.0]\n\
+             [[contact]]\nposition = [0.5, 0.0]\nnormal = [-1.0, 0.0]\n"
+        ));
+        let s = rec.closure.margin.unwrap();
+        assert!((s - mu / 2.0).abs() <= 1e-6 * mu, "μ = {mu}: {s}");
+        assert!(rec.force_closure);
+        check_certificate(&rec);
+    }
+}
