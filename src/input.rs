@@ -682,6 +682,11 @@ fn array_of_tables<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Vec<Table<'a, 'i
 
 /// A finite number (integers are accepted); NaN and infinity are refused.
 fn number(v: &Val, key: &str) -> Result<f64> {
+    number_at(v, || key.to_string())
+}
+
+/// [`number`] with the key path made only when there is an error to report.
+fn number_at(v: &Val, key: impl Fn() -> String) -> Result<f64> {
     let x = match v.get_ref() {
         DeValue::Float(f) => f.as_str().parse::<f64>().ok(),
         DeValue::Integer(i) => i64::from_str_radix(i.as_str(), i.radix())
@@ -692,12 +697,12 @@ fn number(v: &Val, key: &str) -> Result<f64> {
                     .then(|| i.as_str().parse::<f64>().ok())
                     .flatten()
             }),
-        _ => return Err(type_error(v, key, "a number")),
+        _ => return Err(type_error(v, &key(), "a number")),
     };
     match x {
         Some(x) if x.is_finite() => Ok(x),
         _ => Err(InputError::at_key(
-            key,
+            &key(),
             Some(v.span()),
             format!(
                 "must be a finite number, got {}",
@@ -739,7 +744,7 @@ fn vector(v: &Val, key: &str, n: usize) -> Result<Vec<f64>> {
     items
         .iter()
         .enumerate()
-        .map(|(i, x)| number(x, &format!("{key}[{i}]")))
+        .map(|(i, x)| number_at(x, || format!("{key}[{i}]")))
         .collect()
 }
 

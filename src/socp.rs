@@ -183,7 +183,11 @@ impl Program {
             colptr: a.colptr.clone(),
             rowval: a.rowval.clone(),
             cones,
-            settings: format!("{settings:?}"),
+            settings: [
+                settings.solver_tolerance.to_bits(),
+                u64::from(settings.solver_max_iter),
+                u64::from(settings.solver_refine),
+            ],
         }
     }
 
@@ -251,7 +255,8 @@ struct Shape {
     colptr: Vec<usize>,
     rowval: Vec<usize>,
     cones: Vec<(u8, usize)>,
-    settings: String,
+    /// The settings that reach clarabel (equilibration is off whenever a solver is reused).
+    settings: [u64; 3],
 }
 
 fn run(solver: &mut DefaultSolver<f64>) -> Solution {
