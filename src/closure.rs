@@ -76,18 +76,11 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     } else {
         // u = D w: w · G_u f = u · G f (f in file units), so the dual's wrench is D w.
         let w = m.dual_wrench.expect("dual wrench when not closed");
-        let raw: Vec<f64> = w
-            .iter()
-            .enumerate()
-            .map(|(r, &x)| {
-                if map.space.is_torque_row(r) {
-                    x / map.length
-                } else {
-                    x
-                }
-            })
-            .collect();
-        (Reason::NoInternalForceInsideCones, Some(unit(&raw)))
+        let raw = map.normalise_wrench(&w);
+        (
+            Reason::NoInternalForceInsideCones,
+            Some(unit(raw.as_slice())),
+        )
     };
     Ok(Closure {
         force_closure: false,

@@ -106,7 +106,8 @@ impl GraspMap {
         self.offsets[i]..self.offsets[i + 1]
     }
 
-    /// Torque rows divided by L: the map from raw wrenches to normalised ones.
+    /// D w: torque rows divided by L. It takes a wrench in file units to normalised
+    /// coordinates, and a dual vector of G_n's rows (a certificate) to file units.
     pub fn normalise_wrench(&self, w: &[f64]) -> DVector<f64> {
         DVector::from_iterator(
             w.len(),
@@ -118,6 +119,22 @@ impl GraspMap {
                 }
             }),
         )
+    }
+
+    /// D⁻¹ u as a unit vector: a wrench direction in file units in normalised coordinates.
+    pub fn direction_in_normalised(&self, u: &[f64]) -> Vec<f64> {
+        let w: Vec<f64> = u
+            .iter()
+            .enumerate()
+            .map(|(r, &x)| {
+                if self.space.is_torque_row(r) {
+                    x * self.length
+                } else {
+                    x
+                }
+            })
+            .collect();
+        unit(&w)
     }
 
     /// Whether G_u differs from G_n (soft fingers with L ≠ 1).
@@ -185,19 +202,8 @@ pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
         .iter()
         .filter(|&&x| x > settings.rank_tolerance * smax && x > 0.0)
         .count();
-    let to_raw = |w: Vec<f64>| -> Vec<f64> {
-        // G_nᵀ w = Gᵀ (D w): the wrench in file units is D w.
-        let raw: Vec<f64> = (0..p)
-            .map(|r| {
-                if map.space.is_torque_row(r) {
-                    w[r] / map.length
-                } else {
-                    w[r]
-                }
-            })
-            .collect();
-        unit(&raw)
-    };
+    // G_nᵀ w = Gᵀ (D w): the wrench in file units is D w.
+    let to_raw = |w: Vec<f64>| unit(map.normalise_wrench(&w).as_slice());
     // The left singular vector of the smallest singular value.
     let left_null = (rank < p).then(|| to_raw((0..p).map(|r| u[(r, order[p - 1])]).collect()));
     let no_internal_force = {

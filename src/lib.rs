@@ -83,20 +83,10 @@ pub fn analyze(source: &str, grasp: &Grasp, options: &Options) -> Result<Report,
     let loads = loads::loads(grasp, &map, settings)?;
     let quality = options.quality.then(|| {
         // The unresisted wrench, in normalised coordinates, is where W is thinnest.
-        let weak = closure.unresisted_wrench.as_ref().map(|u| {
-            let w: Vec<f64> = u
-                .iter()
-                .enumerate()
-                .map(|(r, &x)| {
-                    if grasp.space.is_torque_row(r) {
-                        x * map.length
-                    } else {
-                        x
-                    }
-                })
-                .collect();
-            grasp_map::unit(&w)
-        });
+        let weak = closure
+            .unresisted_wrench
+            .as_ref()
+            .map(|u| map.direction_in_normalised(u));
         quality::quality(
             &map,
             &rank.singular_values,
