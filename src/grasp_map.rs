@@ -234,11 +234,15 @@ pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
     }
 }
 
-/// `v / |v|` (zero stays zero).
+/// `v / |v|` (zero stays zero), with entries below 1e-14 (rounding noise of an exact zero)
+/// set to 0 so that certificates read cleanly.
 pub fn unit(v: &[f64]) -> Vec<f64> {
     let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
     if n > 0.0 {
-        v.iter().map(|x| x / n).collect()
+        v.iter()
+            .map(|x| x / n)
+            .map(|x| if x.abs() < 1e-14 { 0.0 } else { x })
+            .collect()
     } else {
         v.to_vec()
     }
