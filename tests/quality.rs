@@ -324,3 +324,52 @@ fn degenerate_and_near_degenerate_grasps_never_fail() {
         }
     }
 }
+
+/// Contact-like point sets: each "contact" contributes points on a circle in a random 2-D
+/// plane of R^d (the support points of a cone section), some repeated exactly, plus the
+/// origin.
+fn contact_like(seed: u64, d: usize, contacts: usize, per: usize) -> Vec<Vec<f64>> {
+    let mut x = seed | 1;
+    let mut rnd = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut pts = vec![vec![0.0; d]];
+    for _ in 0..contacts {
+        let c: Vec<f64> = (0..d).map(|_| rnd()).collect();
+        let a: Vec<f64> = (0..d).map(|_| 0.5 * rnd()).collect();
+        let b: Vec<f64> = (0..d).map(|_| 0.5 * rnd()).collect();
+        for j in 0..per {
+            let t = std::f64::consts::TAU * j as f64 / per as f64;
+            let p: Vec<f64> = (0..d)
+                .map(|i| c[i] + t.cos() * a[i] + t.sin() * b[i])
+                .collect();
+            if j % 3 == 0 {
+                pts.push(p.clone()); // an exact duplicate
+            }
+            pts.push(p);
+        }
+    }
+    pts
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+
+    #[test]
+    fn hulls_of_degenerate_contact_like_sets_stay_convex(seed in any::<u64>(), d in prop::sample::select(vec![3usize, 6]), contacts in 2usize..6) {
+        let pts = contact_like(seed, d, contacts, 12);
+        if let Some(mut hull) = Hull::new(d, pts.clone()) {
+            prop_assert!(hull.contains_all(1e-9), "a point lies outside a facet");
+            // adding the same points again changes nothing
+            let before = hull.facet_count();
+            for p in pts.iter().take(20) {
+                prop_assert!(!hull.add(p.clone()));
+            }
+            prop_assert_eq!(hull.facet_count(), before);
+            prop_assert!(hull.nearest_facet().is_some());
+        }
+    }
+}
