@@ -20,8 +20,11 @@ Example:
   position = [0.0, 1.0, 0.0]
   normal = [0.0, -1.0, 0.0]
 
-  $ grasp analyze pinch.toml | jq '{rank, force_closure, margin: .closure.margin}'
-  {\"rank\": 6, \"force_closure\": true, \"margin\": 0.1}";
+  $ grasp analyze pinch.toml | jq -c '{rank, force_closure, margin: .closure.margin}'
+  {\"rank\":6,\"force_closure\":true,\"margin\":0.10000000008111731}
+
+  The margin is γ/2 (theory §4): squeezing with normal force 1/2 per finger leaves
+  torsional friction γ·1/2 to spare.";
 
 #[derive(Parser)]
 #[command(name = "grasp", version, about = "Grasp evaluator: grasp map, exact-cone force closure, quality and loads", after_help = EXAMPLE)]
