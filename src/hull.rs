@@ -339,14 +339,6 @@ impl Hull {
         None
     }
 
-    pub fn point_count(&self) -> usize {
-        self.points.len()
-    }
-
-    pub fn total_facets(&self) -> usize {
-        self.facets.len()
-    }
-
     /// Number of live facets.
     pub fn facet_count(&self) -> usize {
         self.facets.iter().filter(|f| f.alive).count()

@@ -108,10 +108,15 @@ pub fn quality(
     } else {
         singular_values[..p].iter().product()
     };
+    // The two measures are independent: compute them side by side.
+    let (epsilon_l1, epsilon_linf) = rayon::join(
+        || eps(Sections::Exact, Norm::L1),
+        || eps(Sections::Exact, Norm::LInf),
+    );
     Quality {
         characteristic_length: map.length,
-        epsilon_l1: eps(Sections::Exact, Norm::L1),
-        epsilon_linf: eps(Sections::Exact, Norm::LInf),
+        epsilon_l1,
+        epsilon_linf,
         min_singular_value: smin,
         isotropy: if smax > 0.0 { smin / smax } else { 0.0 },
         ellipsoid_volume: volume,
@@ -295,14 +300,6 @@ pub fn epsilon(
         lower = offset.max(0.0);
     }
     let lower = lower.min(upper);
-    if std::env::var_os("GRASP_DEBUG_EPS").is_some() {
-        eprintln!(
-            "eps {norm:?}: points {} facets {} (all {}) lower {lower} upper {upper}",
-            hull.point_count(),
-            hull.facet_count(),
-            hull.total_facets()
-        );
-    }
     Epsilon {
         value: upper,
         lower,
