@@ -201,7 +201,9 @@ impl Hull {
             }
         }
         let n = norm(&normal[..d]);
-        normal[..d].iter_mut().for_each(|x| *x /= n);
+        if n > 0.0 && n.is_finite() {
+            normal[..d].iter_mut().for_each(|x| *x /= n);
+        }
         let mut offset = dot(&normal[..d], p0);
         if dot(&normal[..d], &self.interior) > offset {
             normal[..d].iter_mut().for_each(|x| *x = -*x);
@@ -277,7 +279,12 @@ impl Hull {
             }
         }
         let d = self.d;
-        let mut created: Vec<usize> = Vec::new();
+        // Build the new facets aside and commit only a consistent result: with points
+        // within rounding of several facet planes the visible set could be ill-shaped, and
+        // then the point is declined rather than the hull damaged.
+        let base = self.facets.len();
+        let mut fresh: Vec<Facet> = Vec::new();
+        let mut relink: Vec<(usize, usize, usize)> = Vec::new();
         for &fi in &visible {
             for k in 0..d {
                 let g = self.facets[fi].neighbors[k];
@@ -285,43 +292,49 @@ impl Hull {
                     continue;
                 }
                 // Horizon ridge: this facet's vertices but the k-th; cone it to p.
+                let Some(slot) = self.facets[g].neighbors[..d].iter().position(|&x| x == fi) else {
+                    return false;
+                };
                 let mut verts = self.facets[fi].verts;
                 verts[k] = pi;
                 let mut neighbors = [usize::MAX; MAX_DIM];
                 neighbors[k] = g;
-                let f = self.facet(verts, neighbors);
-                let new = self.push_facet(f);
-                created.push(new);
-                let slot = self.facets[g].neighbors[..d]
-                    .iter()
-                    .position(|&x| x == fi)
-                    .expect("adjacency is symmetric");
-                self.facets[g].neighbors[slot] = new;
+                relink.push((g, slot, base + fresh.len()));
+                fresh.push(self.facet(verts, neighbors));
             }
-        }
-        for &fi in &visible {
-            self.facets[fi].alive = false;
         }
         // New facets meet each other across ridges through p: match them by vertex set.
         let mut open: HashMap<[usize; MAX_DIM], (usize, usize)> = HashMap::new();
-        for &nf in &created {
+        for nf in 0..fresh.len() {
             for j in 0..d {
-                if self.facets[nf].verts[j] == pi {
+                if fresh[nf].verts[j] == pi {
                     continue;
                 }
-                let mut key = self.facets[nf].verts;
+                let mut key = fresh[nf].verts;
                 key[j] = usize::MAX;
                 key[..d].sort_unstable();
                 match open.remove(&key) {
                     Some((of, oj)) => {
-                        self.facets[nf].neighbors[j] = of;
-                        self.facets[of].neighbors[oj] = nf;
+                        fresh[nf].neighbors[j] = base + of;
+                        fresh[of].neighbors[oj] = base + nf;
                     }
                     None => {
                         open.insert(key, (nf, j));
                     }
                 }
             }
+        }
+        if !open.is_empty() || fresh.iter().any(|f| f.neighbors[..d].contains(&usize::MAX)) {
+            return false;
+        }
+        for (g, slot, new) in relink {
+            self.facets[g].neighbors[slot] = new;
+        }
+        for &fi in &visible {
+            self.facets[fi].alive = false;
+        }
+        for f in fresh {
+            self.push_facet(f);
         }
         true
     }
