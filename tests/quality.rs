@@ -163,14 +163,19 @@ fn brute_force(map: &GraspMap, norm: Norm, n: usize, scale: f64) -> f64 {
     polytope_epsilon(p, points)
 }
 
-fn random_grasp(seed: u64, k: usize, kind: &str) -> String {
+/// A deterministic uniform generator on [−1, 1) (xorshift).
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
     let mut x = seed | 1;
-    let mut rnd = || {
+    move || {
         x ^= x << 13;
         x ^= x >> 7;
         x ^= x << 17;
         (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    }
+}
+
+fn random_grasp(seed: u64, k: usize, kind: &str) -> String {
+    let mut rnd = uniform(seed);
     let mut s = format!("[defaults]\ntype = \"{kind}\"\nmu = 0.6\ngamma = 0.3\n");
     if kind == "point-with-friction" {
         s = s.replace("gamma = 0.3\n", "");
@@ -329,13 +334,7 @@ fn degenerate_and_near_degenerate_grasps_never_fail() {
 /// plane of R^d (the support points of a cone section), some repeated exactly, plus the
 /// origin.
 fn contact_like(seed: u64, d: usize, contacts: usize, per: usize) -> Vec<Vec<f64>> {
-    let mut x = seed | 1;
-    let mut rnd = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut rnd = uniform(seed);
     let mut pts = vec![vec![0.0; d]];
     for _ in 0..contacts {
         let c: Vec<f64> = (0..d).map(|_| rnd()).collect();
