@@ -64,17 +64,16 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Residual of `v` after removing its components along the orthonormal `basis`
-/// (modified Gram–Schmidt, applied twice for accuracy).
-fn residual(v: &[f64], basis: &[Vec<f64>]) -> Vec<f64> {
-    let mut r = v.to_vec();
+/// Remove from `r` its components along the orthonormal `basis` (modified Gram–Schmidt,
+/// applied twice for accuracy). Only the first `r.len()` entries of each basis vector count.
+fn orthogonalise(r: &mut [f64], basis: &[[f64; MAX_DIM]]) {
+    let d = r.len();
     for _ in 0..2 {
         for b in basis {
-            let c = dot(&r, b);
-            r.iter_mut().zip(b).for_each(|(x, y)| *x -= c * y);
+            let c = dot(r, &b[..d]);
+            r.iter_mut().zip(&b[..d]).for_each(|(x, y)| *x -= c * y);
         }
     }
-    r
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -131,22 +130,26 @@ impl Hull {
         let first =
             (0..points.len()).max_by(|&a, &b| norm(&points[a]).total_cmp(&norm(&points[b])))?;
         let mut chosen = vec![first];
-        let mut basis: Vec<Vec<f64>> = Vec::new();
+        let mut basis: Vec<[f64; MAX_DIM]> = Vec::new();
         while chosen.len() < d + 1 {
             let origin = &points[first];
             let mut best = None;
             let mut best_r = eps * 10.0;
             for (i, p) in points.iter().enumerate() {
-                let diff: Vec<f64> = p.iter().zip(origin).map(|(a, b)| a - b).collect();
-                let r = residual(&diff, &basis);
-                let n = norm(&r);
+                let mut r = [0.0; MAX_DIM];
+                for (j, x) in r[..d].iter_mut().enumerate() {
+                    *x = p[j] - origin[j];
+                }
+                orthogonalise(&mut r[..d], &basis);
+                let n = norm(&r[..d]);
                 if n > best_r {
                     best_r = n;
                     best = Some((i, r));
                 }
             }
-            let (i, r) = best?;
-            basis.push(r.iter().map(|x| x / best_r).collect());
+            let (i, mut r) = best?;
+            r[..d].iter_mut().for_each(|x| *x /= best_r);
+            basis.push(r);
             chosen.push(i);
         }
         Some(chosen)
@@ -164,15 +167,7 @@ impl Hull {
             for (j, x) in r[..d].iter_mut().enumerate() {
                 *x = self.points[v][j] - p0[j];
             }
-            for _ in 0..2 {
-                for b in &basis[..nb] {
-                    let c = dot(&r[..d], &b[..d]);
-                    r[..d]
-                        .iter_mut()
-                        .zip(&b[..d])
-                        .for_each(|(x, y)| *x -= c * y);
-                }
-            }
+            orthogonalise(&mut r[..d], &basis[..nb]);
             let n = norm(&r[..d]);
             if n > 0.0 {
                 r[..d].iter_mut().for_each(|x| *x /= n);
@@ -191,15 +186,7 @@ impl Hull {
             .unwrap_or(0);
         let mut normal = [0.0; MAX_DIM];
         normal[j] = 1.0;
-        for _ in 0..2 {
-            for b in &basis[..nb] {
-                let c = dot(&normal[..d], &b[..d]);
-                normal[..d]
-                    .iter_mut()
-                    .zip(&b[..d])
-                    .for_each(|(x, y)| *x -= c * y);
-            }
-        }
+        orthogonalise(&mut normal[..d], &basis[..nb]);
         let n = norm(&normal[..d]);
         if n > 0.0 && n.is_finite() {
             normal[..d].iter_mut().for_each(|x| *x /= n);
