@@ -85,8 +85,14 @@ fn loads(c: &mut Criterion) {
 }
 
 fn quality(c: &mut Criterion) {
-    use grasp::quality::{epsilon, Norm, Sections};
+    use grasp::quality::{epsilon, Norm, QualityOptions, Sections};
     let settings = Settings::default();
+    let options = QualityOptions {
+        tolerance: 1e-3,
+        max_steps: settings.epsilon_max_steps,
+        max_queries: settings.epsilon_max_queries,
+        friction_cone_edges: None,
+    };
     let mut g = c.benchmark_group("epsilon");
     for k in [3, 4, 8, 16, 64] {
         let text = sphere_grasp(k, "point-with-friction");
@@ -94,7 +100,7 @@ fn quality(c: &mut Criterion) {
         let map = GraspMap::new(&grasp);
         for (name, norm) in [("l1", Norm::L1), ("linf", Norm::LInf)] {
             g.bench_function(BenchmarkId::new(name, k), |b| {
-                b.iter(|| epsilon(black_box(&map), Sections::Exact, norm, 1e-3, 2000))
+                b.iter(|| epsilon(black_box(&map), Sections::Exact, norm, &options))
             });
         }
     }

@@ -115,11 +115,13 @@ impl Cone {
     }
 
     /// m_i, the number of columns of this contact in G.
+    #[inline]
     pub fn columns(&self) -> usize {
         self.basis().len()
     }
 
     /// Index, inside this contact's columns, of the normal force.
+    #[inline]
     pub fn normal_index(&self) -> usize {
         match (self.space, self.kind) {
             (_, ContactType::Frictionless) => 0,
@@ -129,6 +131,7 @@ impl Cone {
     }
 
     /// Indices of the tangential force entries (0, 1 or 2 of them).
+    #[inline]
     pub fn tangent_indices(&self) -> &'static [usize] {
         match (self.space, self.kind) {
             (_, ContactType::Frictionless) => &[],
@@ -138,12 +141,14 @@ impl Cone {
     }
 
     /// Index of the torsion entry of a soft finger.
+    #[inline]
     pub fn torsion_index(&self) -> Option<usize> {
         (self.kind == ContactType::SoftFinger && self.space == Space::Spatial).then_some(3)
     }
 
     /// Support function of the cone section S_i = {f ∈ FC_i : f_n ≤ 1} (theory §5):
     /// h_i(a) = max(0, a_n + μ‖a_t‖ + γ|a_4|), with its maximiser written into `f`.
+    #[inline]
     pub fn support(&self, a: &[f64], f: &mut [f64]) -> f64 {
         f.iter_mut().for_each(|v| *v = 0.0);
         let n = self.normal_index();
@@ -160,8 +165,9 @@ impl Cone {
         }
         f[n] = 1.0;
         if at > 0.0 {
+            let scale = self.mu / at;
             for &i in t {
-                f[i] = self.mu * a[i] / at;
+                f[i] = a[i] * scale;
             }
         }
         if let Some(k) = torsion {

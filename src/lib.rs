@@ -19,6 +19,7 @@ pub mod quality;
 pub mod report;
 pub mod settings;
 pub mod socp;
+pub mod sphere;
 
 pub use error::InputError;
 pub use model::Grasp;
@@ -94,7 +95,8 @@ pub fn analyze(source: &str, grasp: &Grasp, options: &Options) -> Result<Report,
             weak,
             &quality::QualityOptions {
                 tolerance: settings.epsilon_tolerance,
-                max_iter: settings.epsilon_max_iter,
+                max_steps: settings.epsilon_max_steps,
+                max_queries: settings.epsilon_max_queries,
                 friction_cone_edges: options.friction_cone_edges,
             },
         )

@@ -12,6 +12,7 @@ use serde::Serialize;
 use crate::contact::{Cone, ContactType, Space};
 use crate::grasp_map::GraspMap;
 use crate::hull::Hull;
+use crate::sphere::MAX_DIM;
 
 /// How each contact's cone section is represented.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,7 +70,10 @@ pub struct Quality {
 pub struct QualityOptions {
     /// Stop when upper − lower ≤ this · upper.
     pub tolerance: f64,
-    pub max_iter: usize,
+    /// Cap on the inner polytope's refinement steps (ε_L1).
+    pub max_steps: usize,
+    /// Cap on the sphere search's support queries (ε_L∞).
+    pub max_queries: usize,
     pub friction_cone_edges: Option<usize>,
 }
 
@@ -86,7 +90,7 @@ pub fn quality(
     let p = map.wrench_dim();
     let eps = |sections, norm| {
         if closed {
-            epsilon(map, sections, norm, options.tolerance, options.max_iter)
+            epsilon(map, sections, norm, options)
         } else {
             let weakest_wrench = weak.clone().unwrap_or_else(|| vec![0.0; p]);
             Epsilon {
@@ -166,36 +170,72 @@ fn section_support(cone: &Cone, sections: Sections, a: &[f64], f: &mut [f64]) ->
     }
 }
 
-/// h_W(u) and a support point of W in direction u (normalised wrench space).
+/// h_W(u) and a support point of W in direction u (normalised wrench space). Keeps each
+/// column's G_uᵀu and each contact's h_i from the last query, which the curvature reuses.
 struct SupportFn<'a> {
     map: &'a GraspMap,
     sections: Sections,
     norm: Norm,
+    /// The columns of G_u, zero-padded to MAX_DIM so the products have a fixed length.
+    columns: Vec<[f64; MAX_DIM]>,
+    /// G_uᵀu at the last query, one entry per force column.
     a: Vec<f64>,
     f: Vec<f64>,
 }
 
-impl SupportFn<'_> {
-    fn eval(&mut self, u: &[f64]) -> (f64, Vec<f64>) {
-        let map = self.map;
+impl<'a> SupportFn<'a> {
+    fn new(map: &'a GraspMap, sections: Sections, norm: Norm) -> Self {
+        let widest = map.cones.iter().map(|c| c.columns()).max().unwrap_or(1);
         let p = map.wrench_dim();
-        let mut point = vec![0.0; p];
+        let columns = (0..map.columns())
+            .map(|c| {
+                let mut g = [0.0; MAX_DIM];
+                for (r, x) in g.iter_mut().enumerate().take(p) {
+                    *x = map.g_u[(r, c)];
+                }
+                g
+            })
+            .collect();
+        SupportFn {
+            map,
+            sections,
+            norm,
+            columns,
+            a: vec![0.0; map.columns()],
+            f: vec![0.0; widest],
+        }
+    }
+
+    fn eval(&mut self, u: &[f64]) -> (f64, [f64; MAX_DIM]) {
+        let map = self.map;
+        let mut v = [0.0; MAX_DIM];
+        v[..u.len()].copy_from_slice(u);
+        for (a, g) in self.a.iter_mut().zip(&self.columns) {
+            *a = (0..MAX_DIM).map(|r| g[r] * v[r]).sum();
+        }
+        let mut point = [0.0; MAX_DIM];
         let mut total = 0.0;
         let mut best = (f64::NEG_INFINITY, usize::MAX);
         for (i, cone) in map.cones.iter().enumerate() {
             let cols = map.range(i);
             let mi = cols.len();
-            for (k, c) in cols.clone().enumerate() {
-                self.a[k] = (0..p).map(|r| map.g_u[(r, c)] * u[r]).sum();
-            }
-            let h = section_support(cone, self.sections, &self.a[..mi], &mut self.f[..mi]);
+            let h = section_support(
+                cone,
+                self.sections,
+                &self.a[cols.clone()],
+                &mut self.f[..mi],
+            );
             match self.norm {
                 Norm::LInf => {
                     total += h;
-                    for (k, c) in cols.enumerate() {
-                        if self.f[k] != 0.0 {
-                            for (r, x) in point.iter_mut().enumerate() {
-                                *x += map.g_u[(r, c)] * self.f[k];
+                    if h > 0.0 {
+                        for (k, c) in cols.enumerate() {
+                            let fk = self.f[k];
+                            if fk != 0.0 {
+                                let g = &self.columns[c];
+                                for r in 0..MAX_DIM {
+                                    point[r] += g[r] * fk;
+                                }
                             }
                         }
                     }
@@ -203,12 +243,12 @@ impl SupportFn<'_> {
                 Norm::L1 => {
                     if h > best.0 {
                         best = (h, i);
-                        for (r, x) in point.iter_mut().enumerate() {
-                            *x = cols
-                                .clone()
-                                .enumerate()
-                                .map(|(k, c)| map.g_u[(r, c)] * self.f[k])
-                                .sum();
+                        point = [0.0; MAX_DIM];
+                        for (k, c) in cols.enumerate() {
+                            let g = &self.columns[c];
+                            for r in 0..MAX_DIM {
+                                point[r] += g[r] * self.f[k];
+                            }
                         }
                     }
                 }
@@ -221,8 +261,24 @@ impl SupportFn<'_> {
     }
 }
 
-/// ε of theory §5 by the expanding inner polytope.
+/// ε of theory §5 with its bracket, by whichever method suits the wrench set: W_L1 is the
+/// hull of a few pointed cones, which a small polytope of support points bounds tightly;
+/// W_L∞ is a Minkowski sum that grows round with k, where a polytope would need too many
+/// facets in 6-D and the sphere search ([`crate::sphere`]) does not.
 pub fn epsilon(
+    map: &GraspMap,
+    sections: Sections,
+    norm: Norm,
+    options: &QualityOptions,
+) -> Epsilon {
+    match norm {
+        Norm::L1 => epsilon_by_polytope(map, sections, norm, options.tolerance, options.max_steps),
+        Norm::LInf => epsilon_by_cells(map, sections, norm, options.tolerance, options.max_queries),
+    }
+}
+
+/// ε by the expanding inner polytope ([`crate::hull`]).
+pub fn epsilon_by_polytope(
     map: &GraspMap,
     sections: Sections,
     norm: Norm,
@@ -230,14 +286,7 @@ pub fn epsilon(
     max_iter: usize,
 ) -> Epsilon {
     let p = map.wrench_dim();
-    let widest = map.cones.iter().map(|c| c.columns()).max().unwrap_or(1);
-    let mut support = SupportFn {
-        map,
-        sections,
-        norm,
-        a: vec![0.0; widest],
-        f: vec![0.0; widest],
-    };
+    let mut support = SupportFn::new(map, sections, norm);
     let mut upper = f64::INFINITY;
     let mut weakest = vec![0.0; p];
     let mut query = |u: Vec<f64>, upper: &mut f64, weakest: &mut Vec<f64>| -> Vec<f64> {
@@ -246,7 +295,7 @@ pub fn epsilon(
             *upper = h;
             *weakest = u;
         }
-        x
+        x[..p].to_vec()
     };
     // Start from the support points along ±e_j, then along ±e_i ± e_j if those are flat.
     let mut points = Vec::new();
@@ -305,5 +354,24 @@ pub fn epsilon(
         lower,
         upper,
         weakest_wrench: weakest,
+    }
+}
+
+/// ε by branch and bound over the sphere of directions ([`crate::sphere`]).
+pub fn epsilon_by_cells(
+    map: &GraspMap,
+    sections: Sections,
+    norm: Norm,
+    tol: f64,
+    max_queries: usize,
+) -> Epsilon {
+    let p = map.wrench_dim();
+    let mut support = SupportFn::new(map, sections, norm);
+    let b = crate::sphere::min_on_sphere(p, |u| support.eval(u), tol, max_queries);
+    Epsilon {
+        value: b.upper,
+        lower: b.lower.max(0.0),
+        upper: b.upper,
+        weakest_wrench: b.argmin,
     }
 }

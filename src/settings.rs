@@ -24,8 +24,11 @@ pub struct Settings {
     pub solver_refine: bool,
     /// Relative gap `upper − lower ≤ this · upper` at which ε stops (theory §5). Default 1e-3.
     pub epsilon_tolerance: f64,
-    /// Iteration cap of the ε bound refinement. Default 2000.
-    pub epsilon_max_iter: usize,
+    /// Cap on the refinement steps of ε_L1's inner polytope. Default 2000.
+    pub epsilon_max_steps: usize,
+    /// Cap on the support queries of ε_L∞'s sphere search (each unfinished cell holds
+    /// ~150 bytes, so this also bounds memory). Default 1,000,000.
+    pub epsilon_max_queries: usize,
 }
 
 impl Default for Settings {
@@ -39,7 +42,8 @@ impl Default for Settings {
             solver_equilibrate: false,
             solver_refine: false,
             epsilon_tolerance: 1e-3,
-            epsilon_max_iter: 2000,
+            epsilon_max_steps: 2000,
+            epsilon_max_queries: 1_000_000,
         }
     }
 }

@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use grasp::grasp_map::GraspMap;
 use grasp::hull::Hull;
-use grasp::quality::{epsilon, Norm, Sections};
+use grasp::quality::{epsilon_by_cells, epsilon_by_polytope, Norm, Sections};
 use proptest::prelude::*;
 
 fn with_quality() -> grasp::Options {
@@ -213,11 +213,16 @@ proptest! {
         let n = 32;
         let inner = brute_force(&map, Norm::L1, n, 1.0);
         let outer = brute_force(&map, Norm::L1, n, 1.0 / (std::f64::consts::PI / n as f64).cos());
-        let e = epsilon(&map, Sections::Exact, Norm::L1, 1e-3, 2000);
-        // inner ⊆ exact ⊆ outer, so ε_inner ≤ ε ≤ ε_outer; our bracket holds ε.
-        prop_assert!(e.lower <= outer + 1e-9, "lower {} > outer {}", e.lower, outer);
-        prop_assert!(inner <= e.upper + 1e-9, "inner {} > upper {}", inner, e.upper);
-        prop_assert!(e.upper - e.lower <= 1e-3 * e.upper + 1e-12);
+        // inner ⊆ exact ⊆ outer, so ε_inner ≤ ε ≤ ε_outer; each method's bracket holds ε.
+        // The polytope is what `epsilon` uses for L1; the sphere search is checked too.
+        for (e, tol) in [
+            (epsilon_by_polytope(&map, Sections::Exact, Norm::L1, 1e-3, 2000), 1e-3),
+            (epsilon_by_cells(&map, Sections::Exact, Norm::L1, 1e-2, 1_000_000), 1e-2),
+        ] {
+            prop_assert!(e.lower <= outer + 1e-9, "lower {} > outer {}", e.lower, outer);
+            prop_assert!(inner <= e.upper + 1e-9, "inner {} > upper {}", inner, e.upper);
+            prop_assert!(e.upper - e.lower <= tol * e.upper + 1e-12);
+        }
     }
 }
 
@@ -242,13 +247,67 @@ fn linf_bounds_bracket_fine_pyramids() {
             n,
             1.0 / (std::f64::consts::PI / n as f64).cos(),
         );
-        let e = epsilon(&map, Sections::Exact, Norm::LInf, 1e-3, 2000);
-        assert!(
-            e.lower <= outer + 1e-9 && inner <= e.upper + 1e-9,
-            "{inner} {outer} {e:?}"
-        );
+        for (e, tol) in [
+            (
+                epsilon_by_cells(&map, Sections::Exact, Norm::LInf, 1e-3, 1_000_000),
+                1e-3,
+            ),
+            (
+                epsilon_by_polytope(&map, Sections::Exact, Norm::LInf, 1e-2, 2000),
+                1e-2,
+            ),
+        ] {
+            assert!(
+                e.lower <= outer + 1e-9 && inner <= e.upper + 1e-9,
+                "{inner} {outer} {e:?}"
+            );
+            assert!(e.upper - e.lower <= tol * e.upper + 1e-12, "{e:?}");
+        }
     }
     assert!(tried > 0, "some two-finger soft grasp is force-closure");
+}
+
+/// Many contacts make W_L∞ round, the case the sphere search exists for: it must meet the
+/// tolerance, and its bracket must overlap the (looser) inner-polytope bracket, an
+/// independent method on the same set.
+#[test]
+fn linf_methods_agree_on_many_contacts() {
+    for k in [8, 16] {
+        let text = (1..100)
+            .map(|seed| random_grasp(seed * 31 + k as u64, k, "point-with-friction"))
+            .find(|t| analyze_text(t).force_closure)
+            .expect("some random grasp is force-closure");
+        let map = map_of(&text);
+        let cells = epsilon_by_cells(&map, Sections::Exact, Norm::LInf, 1e-3, 1_000_000);
+        let poly = epsilon_by_polytope(&map, Sections::Exact, Norm::LInf, 2e-2, 2000);
+        assert!(
+            cells.upper - cells.lower <= 1e-3 * cells.upper,
+            "{k}: {cells:?}"
+        );
+        assert!(
+            cells.lower <= poly.upper && poly.lower <= cells.upper,
+            "{k}: {cells:?} {poly:?}"
+        );
+    }
+}
+
+/// ε_L∞ on pyramids is ε of an explicit Minkowski sum, which the brute force builds.
+#[test]
+fn linf_pyramid_mode_matches_its_brute_force_polytope() {
+    let text = (1..100)
+        .map(|seed| random_grasp(seed * 7, 2, "soft-finger"))
+        .find(|t| analyze_text(t).force_closure)
+        .expect("some two-finger soft grasp is force-closure");
+    let map = map_of(&text);
+    for n in [4, 6] {
+        let exact_polytope = brute_force(&map, Norm::LInf, n, 1.0);
+        let e = epsilon_by_cells(&map, Sections::Pyramid(n), Norm::LInf, 1e-5, 1_000_000);
+        assert!(
+            e.lower <= exact_polytope + 1e-9 && exact_polytope <= e.upper + 1e-9,
+            "{n}: {exact_polytope} {e:?}"
+        );
+        assert!(e.upper - e.lower <= 1e-5 * e.upper);
+    }
 }
 
 #[test]
@@ -260,15 +319,15 @@ fn pyramid_mode_matches_its_brute_force_polytope() {
     let map = map_of(&text);
     for n in [4, 8] {
         let exact_polytope = brute_force(&map, Norm::L1, n, 1.0);
-        let e = epsilon(&map, Sections::Pyramid(n), Norm::L1, 1e-6, 5000);
+        let e = epsilon_by_polytope(&map, Sections::Pyramid(n), Norm::L1, 1e-6, 5000);
         assert!(
             e.lower <= exact_polytope + 1e-9 && exact_polytope <= e.upper + 1e-9,
             "{n}: {exact_polytope} {e:?}"
         );
     }
     // Linearising shrinks the wrench set: ε on 4-edge pyramids is below the exact ε.
-    let exact = epsilon(&map, Sections::Exact, Norm::L1, 1e-4, 5000);
-    let four = epsilon(&map, Sections::Pyramid(4), Norm::L1, 1e-4, 5000);
+    let exact = epsilon_by_polytope(&map, Sections::Exact, Norm::L1, 1e-4, 5000);
+    let four = epsilon_by_polytope(&map, Sections::Pyramid(4), Norm::L1, 1e-4, 5000);
     assert!(four.upper <= exact.upper + 1e-9);
 }
 

@@ -1,0 +1,339 @@
+//! A certified minimum of a support function over the unit sphere, by branch and bound.
+//!
+//! ε = min over unit u of h_W(u) (theory §5), where h_W is convex and positively homogeneous
+//! and each query also returns a support point w ∈ W. The sphere is covered by the 2p faces
+//! of the cube [−1, 1]^p, each a (p−1)-box that is halved into cells. On a cell, h_W(x) ≥ w·x
+//! for any known w ∈ W, and w·x − L‖x‖ is concave, so its minimum over the box is at a
+//! corner: the cell's lower bound is min over corners v of w·v/‖v‖. Every query is an upper
+//! bound. Splitting the cell with the least lower bound closes the gap, and cells far from
+//! the minimum stay large. Nothing here grows with a polytope's facet count, which is what
+//! makes round wrench sets (ε_L∞ with many contacts) tractable in 6-D.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Largest wrench dimension (spatial grasps).
+pub const MAX_DIM: usize = 6;
+
+/// A bracket on min over the unit sphere of h.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bracket {
+    /// Proven lower bound, less an allowance for rounding (1e-13 of the largest ‖w‖₁).
+    pub lower: f64,
+    /// The least h(u) found.
+    pub upper: f64,
+    /// The unit direction where `upper` was found.
+    pub argmin: Vec<f64>,
+    /// Queries of h made.
+    pub queries: usize,
+}
+
+/// Brackets min over the unit sphere of the support function `h` (dimension 2 ≤ p ≤ 6)
+/// until upper − lower ≤ tol · upper, or until `max_queries` queries. `h(u)` returns h(u)
+/// and a point w of the set with w·u = h(u).
+pub fn min_on_sphere(
+    p: usize,
+    mut h: impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
+    tol: f64,
+    max_queries: usize,
+) -> Bracket {
+    assert!((2..=MAX_DIM).contains(&p), "wrench dimension {p}");
+    let mut search = Search {
+        p,
+        upper: f64::INFINITY,
+        argmin: vec![0.0; p],
+        queries: 0,
+        reach: 0.0,
+        tol,
+    };
+    let mut heap = BinaryHeap::new();
+    for axis in 0..p {
+        for sign in [1.0, -1.0] {
+            let mut cell = Cell {
+                lower: f64::NEG_INFINITY,
+                axis,
+                sign,
+                lo: [-1.0; MAX_DIM - 1],
+                hi: [1.0; MAX_DIM - 1],
+                w: [0.0; MAX_DIM],
+            };
+            search.evaluate(&mut h, &mut cell, None);
+            heap.push(cell);
+        }
+    }
+    // Cells whose bound meets the tolerance are finished; only their least bound is kept.
+    // The target only falls as `upper` falls, so a finished cell stays finished.
+    let mut finished = f64::INFINITY;
+    let lower = loop {
+        let Some(cell) = heap.pop() else {
+            break finished;
+        };
+        if cell.lower >= search.target() {
+            finished = finished.min(cell.lower);
+            continue;
+        }
+        if search.queries + 2 > max_queries {
+            break cell.lower.min(finished);
+        }
+        let j = cell.split_side(p);
+        let mid = 0.5 * (cell.lo[j] + cell.hi[j]);
+        let mut left = cell.clone();
+        left.hi[j] = mid;
+        let mut right = cell.clone();
+        right.lo[j] = mid;
+        for mut child in [left, right] {
+            search.evaluate(&mut h, &mut child, Some(&cell.w));
+            if child.lower >= search.target() {
+                finished = finished.min(child.lower);
+            } else {
+                heap.push(child);
+            }
+        }
+    };
+    Bracket {
+        lower: (lower - 1e-13 * search.reach).min(search.upper),
+        upper: search.upper,
+        argmin: search.argmin,
+        queries: search.queries,
+    }
+}
+
+/// One cube-face cell: x[axis] = sign, the other coordinates in [lo, hi].
+#[derive(Clone)]
+struct Cell {
+    lower: f64,
+    axis: usize,
+    sign: f64,
+    lo: [f64; MAX_DIM - 1],
+    hi: [f64; MAX_DIM - 1],
+    /// The support point behind `lower` (the cell's own or its parent's).
+    w: [f64; MAX_DIM],
+}
+
+impl PartialEq for Cell {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Cell {}
+impl PartialOrd for Cell {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Cell {
+    /// Reversed, so the max-heap pops the least lower bound first.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.lower.total_cmp(&self.lower)
+    }
+}
+
+impl Cell {
+    /// The centre of the box, as a point of the cube face in R^p.
+    fn centre(&self, p: usize) -> [f64; MAX_DIM] {
+        let mut x = [0.0; MAX_DIM];
+        let mut j = 0;
+        for (i, xi) in x.iter_mut().enumerate().take(p) {
+            if i == self.axis {
+                *xi = self.sign;
+            } else {
+                *xi = 0.5 * (self.lo[j] + self.hi[j]);
+                j += 1;
+            }
+        }
+        x
+    }
+
+    /// For each w, min over the box's corners v of w·v/‖v‖: a lower bound of h(x)/‖x‖ on
+    /// the cell. The corners' 1/‖v‖ are shared by all the ws.
+    fn corner_bounds<const N: usize>(&self, p: usize, ws: [&[f64; MAX_DIM]; N]) -> [f64; N] {
+        let m = p - 1;
+        let corners = 1usize << m;
+        let mut inv = [0.0; 1 << (MAX_DIM - 1)];
+        for (bits, x) in inv.iter_mut().enumerate().take(corners) {
+            let mut n2 = 1.0;
+            for j in 0..m {
+                let y = if bits >> j & 1 == 0 {
+                    self.lo[j]
+                } else {
+                    self.hi[j]
+                };
+                n2 += y * y;
+            }
+            *x = 1.0 / n2.sqrt();
+        }
+        ws.map(|w| {
+            // w·v is the fixed axis's term plus one term per free coordinate.
+            let mut dot = [[0.0; 2]; MAX_DIM - 1];
+            let mut base = 0.0;
+            let mut j = 0;
+            for (i, &wi) in w.iter().enumerate().take(p) {
+                if i == self.axis {
+                    base = wi * self.sign;
+                } else {
+                    dot[j] = [wi * self.lo[j], wi * self.hi[j]];
+                    j += 1;
+                }
+            }
+            let mut best = f64::INFINITY;
+            for (bits, &s) in inv.iter().enumerate().take(corners) {
+                let mut d = base;
+                for (j, pair) in dot.iter().enumerate().take(m) {
+                    d += pair[bits >> j & 1];
+                }
+                best = best.min(d * s);
+            }
+            best
+        })
+    }
+
+    /// Which face coordinate to halve: among the widest sides, the one along which the
+    /// bound's linear function w·x/‖x‖ is steepest at the centre (the corner bound loses
+    /// slope × width there first).
+    fn split_side(&self, p: usize) -> usize {
+        let m = p - 1;
+        let widest = (0..m).map(|j| self.hi[j] - self.lo[j]).fold(0.0, f64::max);
+        let x = self.centre(p);
+        let n2: f64 = x[..p].iter().map(|v| v * v).sum();
+        let n = n2.sqrt();
+        let wx: f64 = (0..p).map(|i| self.w[i] * x[i]).sum();
+        let mut best = (f64::NEG_INFINITY, 0);
+        let mut j = 0;
+        for (i, (&wi, &xi)) in self.w.iter().zip(&x).enumerate().take(p) {
+            if i == self.axis {
+                continue;
+            }
+            if self.hi[j] - self.lo[j] >= widest {
+                let slope = (wi / n - wx * xi / (n2 * n)).abs();
+                if slope > best.0 {
+                    best = (slope, j);
+                }
+            }
+            j += 1;
+        }
+        best.1
+    }
+}
+
+/// The search's running state: the least query so far.
+struct Search {
+    p: usize,
+    upper: f64,
+    argmin: Vec<f64>,
+    queries: usize,
+    /// The largest ‖w‖₁ seen: the scale of the rounding in the corner bounds.
+    reach: f64,
+    tol: f64,
+}
+
+impl Search {
+    /// Bounds at or above this already meet the tolerance.
+    fn target(&self) -> f64 {
+        self.upper * (1.0 - self.tol)
+    }
+
+    /// Query the centre of a cell; keep the better of its own and its parent's bound.
+    fn evaluate(
+        &mut self,
+        h: &mut impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
+        cell: &mut Cell,
+        parent: Option<&[f64; MAX_DIM]>,
+    ) {
+        let p = self.p;
+        let x = cell.centre(p);
+        let len = x[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let u: Vec<f64> = x[..p].iter().map(|v| v / len).collect();
+        let (value, w) = h(&u);
+        self.queries += 1;
+        self.reach = self.reach.max(w.iter().map(|v| v.abs()).sum());
+        if value < self.upper {
+            self.upper = value;
+            self.argmin = u;
+        }
+        cell.w = w;
+        match parent {
+            None => cell.lower = cell.corner_bounds(p, [&w])[0],
+            Some(pw) => {
+                let [own, inherited] = cell.corner_bounds(p, [&w, pw]);
+                cell.lower = own;
+                if inherited > own {
+                    cell.lower = inherited;
+                    cell.w = *pw;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// h of an axis-aligned box with half-widths r.
+    fn boxed(r: [f64; MAX_DIM], p: usize) -> impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]) {
+        move |u: &[f64]| {
+            let mut w = [0.0; MAX_DIM];
+            let mut v = 0.0;
+            for i in 0..p {
+                w[i] = r[i] * u[i].signum();
+                v += r[i] * u[i].abs();
+            }
+            (v, w)
+        }
+    }
+
+    #[test]
+    fn boxes_bracket_their_smallest_half_width() {
+        for p in 2..=MAX_DIM {
+            let r = [3.0, 2.0, 0.5, 4.0, 1.5, 2.5];
+            let b = min_on_sphere(p, boxed(r, p), 1e-6, 100_000);
+            let want = r[..p].iter().copied().fold(f64::INFINITY, f64::min);
+            assert!(b.lower <= want && want <= b.upper, "{p}: {b:?}");
+            assert!(b.upper - b.lower <= 1e-6 * b.upper);
+        }
+    }
+
+    #[test]
+    fn a_ball_is_bracketed_everywhere_at_once() {
+        // Radius 2 in 3-D: every direction is a minimiser, the hardest case for cells.
+        let ball = |u: &[f64]| {
+            let mut w = [0.0; MAX_DIM];
+            for i in 0..3 {
+                w[i] = 2.0 * u[i];
+            }
+            (2.0, w)
+        };
+        let b = min_on_sphere(3, ball, 1e-4, 1_000_000);
+        assert!(b.lower <= 2.0 && b.upper == 2.0 && b.lower >= 2.0 * (1.0 - 1e-4));
+    }
+
+    #[test]
+    fn an_off_centre_ball_has_its_nearest_point_found() {
+        // Ball of radius 1 centred at c, |c| = 0.5: min over u of h = 1 − |c| = 0.5, in
+        // direction −c/|c|.
+        let c = [0.3, -0.2, 0.1, 0.2, -0.1, 0.3];
+        let nc = c.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let c: Vec<f64> = c.iter().map(|v| v * 0.5 / nc).collect();
+        let cc = c.clone();
+        let ball = move |u: &[f64]| {
+            let mut w = [0.0; MAX_DIM];
+            let mut v = 0.0;
+            for i in 0..6 {
+                w[i] = cc[i] + u[i];
+                v += w[i] * u[i];
+            }
+            (v, w)
+        };
+        let b = min_on_sphere(6, ball, 1e-3, 2_000_000);
+        assert!(b.lower <= 0.5 && 0.5 <= b.upper && b.upper - b.lower <= 1e-3 * b.upper);
+        let along: f64 = b.argmin.iter().zip(&c).map(|(u, c)| -u * c / 0.5).sum();
+        assert!(along > 0.99, "{along}");
+    }
+
+    #[test]
+    fn the_query_cap_still_gives_a_bracket() {
+        let b = min_on_sphere(6, boxed([1.0, 2.0, 3.0, 1.5, 2.5, 1.2], 6), 1e-9, 500);
+        assert!(b.queries <= 500);
+        assert!(b.lower <= 1.0 && 1.0 <= b.upper);
+    }
+}
