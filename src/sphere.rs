@@ -144,47 +144,44 @@ impl Cell {
         x
     }
 
-    /// For each w, min over the box's corners v of w·v/‖v‖: a lower bound of h(x)/‖x‖ on
-    /// the cell. The corners' 1/‖v‖ are shared by all the ws.
-    fn corner_bounds<const N: usize>(&self, p: usize, ws: [&[f64; MAX_DIM]; N]) -> [f64; N] {
+    /// min over the box's corners v of w·v/‖v‖ for w = a, b and (a + b)/2: lower bounds of
+    /// h(x)/‖x‖ on the cell (the mean is a point of W too). One pass over the corners.
+    fn corner_bounds(&self, p: usize, a: &[f64; MAX_DIM], b: &[f64; MAX_DIM]) -> [f64; 3] {
         let m = p - 1;
-        let corners = 1usize << m;
-        let mut inv = [0.0; 1 << (MAX_DIM - 1)];
-        for (bits, x) in inv.iter_mut().enumerate().take(corners) {
-            let mut n2 = 1.0;
-            for j in 0..m {
-                let y = if bits >> j & 1 == 0 {
-                    self.lo[j]
-                } else {
-                    self.hi[j]
-                };
-                n2 += y * y;
+        // w·v is the fixed axis's term plus one term per free coordinate, and so is ‖v‖².
+        let mut da = [[0.0; 2]; MAX_DIM - 1];
+        let mut db = [[0.0; 2]; MAX_DIM - 1];
+        let mut sq = [[0.0; 2]; MAX_DIM - 1];
+        let (mut base_a, mut base_b) = (0.0, 0.0);
+        let mut j = 0;
+        for i in 0..p {
+            if i == self.axis {
+                base_a = a[i] * self.sign;
+                base_b = b[i] * self.sign;
+            } else {
+                let (lo, hi) = (self.lo[j], self.hi[j]);
+                da[j] = [a[i] * lo, a[i] * hi];
+                db[j] = [b[i] * lo, b[i] * hi];
+                sq[j] = [lo * lo, hi * hi];
+                j += 1;
             }
-            *x = 1.0 / n2.sqrt();
         }
-        ws.map(|w| {
-            // w·v is the fixed axis's term plus one term per free coordinate.
-            let mut dot = [[0.0; 2]; MAX_DIM - 1];
-            let mut base = 0.0;
-            let mut j = 0;
-            for (i, &wi) in w.iter().enumerate().take(p) {
-                if i == self.axis {
-                    base = wi * self.sign;
-                } else {
-                    dot[j] = [wi * self.lo[j], wi * self.hi[j]];
-                    j += 1;
-                }
+        let mut best = [f64::INFINITY; 3];
+        for bits in 0usize..(1 << m) {
+            let (mut va, mut vb, mut n2) = (base_a, base_b, 1.0);
+            for j in 0..m {
+                let s = bits >> j & 1;
+                va += da[j][s];
+                vb += db[j][s];
+                n2 += sq[j][s];
             }
-            let mut best = f64::INFINITY;
-            for (bits, &s) in inv.iter().enumerate().take(corners) {
-                let mut d = base;
-                for (j, pair) in dot.iter().enumerate().take(m) {
-                    d += pair[bits >> j & 1];
-                }
-                best = best.min(d * s);
-            }
-            best
-        })
+            let inv = 1.0 / n2.sqrt();
+            let (va, vb) = (va * inv, vb * inv);
+            best[0] = best[0].min(va);
+            best[1] = best[1].min(vb);
+            best[2] = best[2].min(0.5 * (va + vb));
+        }
+        best
     }
 
     /// Which face coordinate to halve: among the widest sides, the one along which the
@@ -240,27 +237,30 @@ impl Search {
         parent: Option<&[f64; MAX_DIM]>,
     ) {
         let p = self.p;
-        let x = cell.centre(p);
-        let len = x[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
-        let u: Vec<f64> = x[..p].iter().map(|v| v / len).collect();
-        let (value, w) = h(&u);
+        let mut u = cell.centre(p);
+        let len = u[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
+        u[..p].iter_mut().for_each(|v| *v /= len);
+        let (value, w) = h(&u[..p]);
         self.queries += 1;
         self.reach = self.reach.max(w.iter().map(|v| v.abs()).sum());
         if value < self.upper {
             self.upper = value;
-            self.argmin = u;
+            self.argmin = u[..p].to_vec();
         }
-        cell.w = w;
-        match parent {
-            None => cell.lower = cell.corner_bounds(p, [&w])[0],
-            Some(pw) => {
-                let [own, inherited] = cell.corner_bounds(p, [&w, pw]);
-                cell.lower = own;
-                if inherited > own {
-                    cell.lower = inherited;
-                    cell.w = *pw;
-                }
+        // With no parent, the cell's own point is bounded twice over; that costs nothing.
+        let pw = parent.unwrap_or(&w);
+        // Any convex combination of two points of W is in W, so its linear function bounds
+        // h too; the midpoint helps where W has a vertex or an edge (W_L1's pointed parts).
+        let [own, inherited, mean] = cell.corner_bounds(p, &w, pw);
+        let mut best = (own, 0.0);
+        for (v, l) in [(mean, 0.5), (inherited, 1.0)] {
+            if v > best.0 {
+                best = (v, l);
             }
+        }
+        cell.lower = best.0;
+        for i in 0..MAX_DIM {
+            cell.w[i] = w[i] + best.1 * (pw[i] - w[i]);
         }
     }
 }
