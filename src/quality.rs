@@ -2,10 +2,11 @@
 //! proven lower and upper bound, plus the singular-value measures.
 //!
 //! ε = min over unit u of h_W(u). Support points of W are closed-form (each contact's
-//! maximiser, [`crate::contact::Cone::support`]), so an inner polytope of support points
-//! ([`crate::hull::Hull`]) lies inside W: its nearest facet bounds ε from below. Every
-//! queried h_W(u) bounds ε from above. Querying the nearest facet's normal and adding the
-//! support point closes the gap. All of it runs on the unit-free map G_u.
+//! maximiser, [`crate::contact::Cone::support`]), and every queried h_W(u) bounds ε from
+//! above. The lower bound comes from one of two methods (see [`epsilon`]): for ε_L1 an inner
+//! polytope of support points ([`crate::hull::Hull`]), whose nearest facet lies inside W; for
+//! ε_L∞ a branch and bound over the sphere of directions ([`crate::sphere`]), whose cells
+//! carry linear lower bounds of h_W. All of it runs on the unit-free map G_u.
 
 use serde::Serialize;
 
