@@ -339,6 +339,11 @@ impl Hull {
         None
     }
 
+    /// Number of facets ever made (live or not): the work the hull has done.
+    pub fn facets_created(&self) -> usize {
+        self.facets.len()
+    }
+
     /// Number of live facets.
     pub fn facet_count(&self) -> usize {
         self.facets.iter().filter(|f| f.alive).count()

@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::contact::{Cone, ContactType, Space};
 use crate::grasp_map::GraspMap;
 use crate::hull::Hull;
-use crate::sphere::MAX_DIM;
+use crate::sphere::{SphereSearch, MAX_DIM};
 
 /// How each contact's cone section is represented.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -262,103 +262,96 @@ impl<'a> SupportFn<'a> {
     }
 }
 
-/// ε of theory §5 with its bracket, by whichever method suits the wrench set: W_L1 is the
-/// hull of a few pointed cones, which a small polytope of support points bounds tightly;
-/// W_L∞ is a Minkowski sum that grows round with k, where a polytope would need too many
-/// facets in 6-D and the sphere search ([`crate::sphere`]) does not.
+/// ε of theory §5 with its bracket. W_L1 is the hull of k pointed cones, which a small
+/// polytope of support points bounds tightly, so it gets the inner polytope alone. W_L∞ is
+/// a Minkowski sum: round when k is large (a polytope would need a huge number of facets in
+/// 6-D, the sphere search does not), but thin or pointed for some grasps (where the sphere
+/// search's cells would have to be tiny, and the polytope is quick). So the two run in
+/// turns, the polytope with a quarter of the sphere search's work, both shares doubling
+/// each turn, and trade what they find: the least upper bound,
+/// and the foot of the polytope's nearest facet as a point for the cells' bounds. Both lower
+/// bounds are proven, so the larger stands. Everything is counted, not timed: the same input
+/// gives the same output.
 pub fn epsilon(
     map: &GraspMap,
     sections: Sections,
     norm: Norm,
     options: &QualityOptions,
 ) -> Epsilon {
-    match norm {
-        Norm::L1 => epsilon_by_polytope(map, sections, norm, options.tolerance, options.max_steps),
-        Norm::LInf => epsilon_by_cells(map, sections, norm, options.tolerance, options.max_queries),
+    let tol = options.tolerance;
+    let mut poly = Polytope::new(map, sections, norm, tol);
+    if norm == Norm::L1 {
+        poly.run(options.max_steps, usize::MAX);
+        return poly.epsilon();
+    }
+    if poly.met() {
+        return poly.epsilon();
+    }
+    let p = map.wrench_dim();
+    let mut support = SupportFn::new(map, sections, norm);
+    let mut h = |u: &[f64]| support.eval(u);
+    let mut cells = SphereSearch::new(p, tol, &mut h);
+    let (per_query, per_facet) = work_units(map);
+    let mut share = 256 * per_query;
+    loop {
+        let (e, _) = poly.bracket();
+        cells.offer(e.upper, &e.weakest_wrench, poly.foot());
+        let queries = (cells.queries() + share / per_query).min(options.max_queries);
+        if cells.run(&mut h, queries) {
+            break;
+        }
+        let b = cells.bracket();
+        poly.offer_upper(b.upper, &b.argmin);
+        poly.run(
+            options.max_steps,
+            poly.work(per_query, per_facet) + share / 4,
+        );
+        if poly.met() {
+            break;
+        }
+        let out_of_queries = cells.queries() + 2 > options.max_queries;
+        if out_of_queries && (poly.steps >= options.max_steps || poly.stalled) {
+            break;
+        }
+        share *= 2;
+    }
+    let (e, _) = poly.bracket();
+    let b = cells.bracket();
+    let (upper, weakest_wrench) = if e.upper < b.upper {
+        (e.upper, e.weakest_wrench)
+    } else {
+        (b.upper, b.argmin)
+    };
+    Epsilon {
+        value: upper,
+        lower: e.lower.max(b.lower).clamp(0.0, upper),
+        upper,
+        weakest_wrench,
     }
 }
 
-/// ε by the expanding inner polytope ([`crate::hull`]).
+/// What one cell of the sphere search and one facet of the polytope cost, in common units
+/// (about 2 ns each on the development machine): a cell is a support query (columns × p)
+/// plus a pass over its 2^(p−1) corners; a facet, measured at 1.5 µs in 6-D, ~3p³.
+fn work_units(map: &GraspMap) -> (usize, usize) {
+    let p = map.wrench_dim();
+    (map.columns() * p + (1 << (p - 1)) * p, 3 * p * p * p)
+}
+
+/// ε by the inner polytope alone ([`crate::hull`]), at most `max_steps` steps.
 pub fn epsilon_by_polytope(
     map: &GraspMap,
     sections: Sections,
     norm: Norm,
     tol: f64,
-    max_iter: usize,
+    max_steps: usize,
 ) -> Epsilon {
-    let p = map.wrench_dim();
-    let mut support = SupportFn::new(map, sections, norm);
-    let mut upper = f64::INFINITY;
-    let mut weakest = vec![0.0; p];
-    let mut query = |u: Vec<f64>, upper: &mut f64, weakest: &mut Vec<f64>| -> Vec<f64> {
-        let (h, x) = support.eval(&u);
-        if h < *upper {
-            *upper = h;
-            *weakest = u;
-        }
-        x[..p].to_vec()
-    };
-    // Start from the support points along ±e_j, then along ±e_i ± e_j if those are flat.
-    let mut points = Vec::new();
-    for j in 0..p {
-        for s in [1.0, -1.0] {
-            let mut u = vec![0.0; p];
-            u[j] = s;
-            points.push(query(u, &mut upper, &mut weakest));
-        }
-    }
-    let mut hull = Hull::new(p, points.clone());
-    if hull.is_none() {
-        let r = std::f64::consts::FRAC_1_SQRT_2;
-        for i in 0..p {
-            for j in i + 1..p {
-                for (si, sj) in [(r, r), (r, -r), (-r, r), (-r, -r)] {
-                    let mut u = vec![0.0; p];
-                    u[i] = si;
-                    u[j] = sj;
-                    points.push(query(u, &mut upper, &mut weakest));
-                }
-            }
-        }
-        hull = Hull::new(p, points);
-    }
-    let Some(mut hull) = hull else {
-        // W is flat: no ball fits inside.
-        return Epsilon {
-            value: 0.0,
-            lower: 0.0,
-            upper: 0.0,
-            weakest_wrench: weakest,
-        };
-    };
-    let mut lower = 0.0;
-    for _ in 0..max_iter {
-        let Some((id, normal, offset)) = hull.nearest_facet() else {
-            break;
-        };
-        lower = offset.max(0.0);
-        if upper - lower <= tol * upper {
-            break;
-        }
-        let u = normal.to_vec();
-        let x = query(u, &mut upper, &mut weakest);
-        if upper - lower <= tol * upper || !hull.add_beyond(x, Some(id)) {
-            break;
-        }
-    }
-    if let Some((_, _, offset)) = hull.nearest_facet() {
-        lower = offset.max(0.0);
-    }
-    let lower = lower.min(upper);
-    Epsilon {
-        value: upper,
-        lower,
-        upper,
-        weakest_wrench: weakest,
-    }
+    let mut poly = Polytope::new(map, sections, norm, tol);
+    poly.run(max_steps, usize::MAX);
+    poly.epsilon()
 }
 
-/// ε by branch and bound over the sphere of directions ([`crate::sphere`]).
+/// ε by the sphere search alone ([`crate::sphere`]), at most `max_queries` queries.
 pub fn epsilon_by_cells(
     map: &GraspMap,
     sections: Sections,
@@ -366,13 +359,162 @@ pub fn epsilon_by_cells(
     tol: f64,
     max_queries: usize,
 ) -> Epsilon {
-    let p = map.wrench_dim();
     let mut support = SupportFn::new(map, sections, norm);
-    let b = crate::sphere::min_on_sphere(p, |u| support.eval(u), tol, max_queries);
+    let b = crate::sphere::min_on_sphere(map.wrench_dim(), |u| support.eval(u), tol, max_queries);
     Epsilon {
         value: b.upper,
         lower: b.lower.max(0.0),
         upper: b.upper,
         weakest_wrench: b.argmin,
+    }
+}
+
+/// The expanding inner polytope as a resumable search: its nearest facet bounds ε from
+/// below, and querying that facet's normal bounds it from above and adds a point.
+struct Polytope<'a> {
+    support: SupportFn<'a>,
+    /// None when the support points do not span the space (W is flat: ε = 0).
+    hull: Option<Hull>,
+    upper: f64,
+    weakest: Vec<f64>,
+    tol: f64,
+    /// Refinement steps taken.
+    steps: usize,
+    /// The last support point was not beyond the hull: no further progress is possible.
+    stalled: bool,
+}
+
+impl<'a> Polytope<'a> {
+    /// Starts from the support points along ±e_j, then along ±e_i ± e_j if those are flat.
+    fn new(map: &'a GraspMap, sections: Sections, norm: Norm, tol: f64) -> Polytope<'a> {
+        let p = map.wrench_dim();
+        let mut poly = Polytope {
+            support: SupportFn::new(map, sections, norm),
+            hull: None,
+            upper: f64::INFINITY,
+            weakest: vec![0.0; p],
+            tol,
+            steps: 0,
+            stalled: false,
+        };
+        let mut points = Vec::new();
+        for j in 0..p {
+            for s in [1.0, -1.0] {
+                let mut u = vec![0.0; p];
+                u[j] = s;
+                points.push(poly.query(u));
+            }
+        }
+        poly.hull = Hull::new(p, points.clone());
+        if poly.hull.is_none() {
+            let r = std::f64::consts::FRAC_1_SQRT_2;
+            for i in 0..p {
+                for j in i + 1..p {
+                    for (si, sj) in [(r, r), (r, -r), (-r, r), (-r, -r)] {
+                        let mut u = vec![0.0; p];
+                        u[i] = si;
+                        u[j] = sj;
+                        points.push(poly.query(u));
+                    }
+                }
+            }
+            poly.hull = Hull::new(p, points);
+        }
+        poly
+    }
+
+    /// h_W(u), keeping the least; returns the support point.
+    fn query(&mut self, u: Vec<f64>) -> Vec<f64> {
+        let p = u.len();
+        let (h, x) = self.support.eval(&u);
+        if h < self.upper {
+            self.upper = h;
+            self.weakest = u;
+        }
+        x[..p].to_vec()
+    }
+
+    fn offer_upper(&mut self, upper: f64, direction: &[f64]) {
+        if upper < self.upper {
+            self.upper = upper;
+            self.weakest = direction.to_vec();
+        }
+    }
+
+    /// Work done so far, in the units of [`epsilon`].
+    fn work(&self, per_query: usize, per_facet: usize) -> usize {
+        let facets = self.hull.as_ref().map_or(0, |h| h.facets_created());
+        self.steps * per_query + facets * per_facet
+    }
+
+    /// Whether the bracket meets the tolerance (or W is flat, ε = 0).
+    fn met(&mut self) -> bool {
+        let (e, flat) = self.bracket();
+        flat || e.upper - e.lower <= self.tol * e.upper
+    }
+
+    /// Refines until finished, `max_steps` steps in all, or `max_work` work units.
+    fn run(&mut self, max_steps: usize, max_work: usize) {
+        let (per_query, per_facet) = work_units(self.support.map);
+        while !self.stalled && self.steps < max_steps && self.work(per_query, per_facet) < max_work
+        {
+            let Some(hull) = self.hull.as_mut() else {
+                return;
+            };
+            let Some((id, normal, offset)) = hull.nearest_facet() else {
+                return;
+            };
+            if self.upper - offset <= self.tol * self.upper {
+                return;
+            }
+            let u = normal.to_vec();
+            let x = self.query(u);
+            self.steps += 1;
+            let lower = offset;
+            let hull = self.hull.as_mut().expect("checked above");
+            if self.upper - lower <= self.tol * self.upper {
+                return;
+            }
+            if !hull.add_beyond(x, Some(id)) {
+                self.stalled = true;
+                return;
+            }
+        }
+    }
+
+    /// The foot of the nearest facet (offset · normal): inside the polytope, since every
+    /// other facet is at least as far, hence a point of W.
+    fn foot(&mut self) -> Option<[f64; MAX_DIM]> {
+        let (_, normal, offset) = self.hull.as_mut()?.nearest_facet()?;
+        let mut q = [0.0; MAX_DIM];
+        for (x, n) in q.iter_mut().zip(normal) {
+            *x = offset.max(0.0) * n;
+        }
+        Some(q)
+    }
+
+    /// The bracket so far, and whether W is flat.
+    fn bracket(&mut self) -> (Epsilon, bool) {
+        let Some(hull) = self.hull.as_mut() else {
+            let flat = Epsilon {
+                value: 0.0,
+                lower: 0.0,
+                upper: 0.0,
+                weakest_wrench: self.weakest.clone(),
+            };
+            return (flat, true);
+        };
+        let lower = hull.nearest_facet().map_or(0.0, |(_, _, o)| o.max(0.0));
+        let e = Epsilon {
+            value: self.upper,
+            lower: lower.min(self.upper),
+            upper: self.upper,
+            weakest_wrench: self.weakest.clone(),
+        };
+        (e, false)
+    }
+
+    fn epsilon(&mut self) -> Epsilon {
+        self.bracket().0
     }
 }

@@ -37,64 +37,147 @@ pub fn min_on_sphere(
     tol: f64,
     max_queries: usize,
 ) -> Bracket {
-    assert!((2..=MAX_DIM).contains(&p), "wrench dimension {p}");
-    let mut search = Search {
-        p,
-        upper: f64::INFINITY,
-        argmin: vec![0.0; p],
-        queries: 0,
-        reach: 0.0,
-        tol,
-    };
-    let mut heap = BinaryHeap::new();
-    for axis in 0..p {
-        for sign in [1.0, -1.0] {
-            let mut cell = Cell {
-                lower: f64::NEG_INFINITY,
-                axis,
-                sign,
-                lo: [-1.0; MAX_DIM - 1],
-                hi: [1.0; MAX_DIM - 1],
-                w: [0.0; MAX_DIM],
-            };
-            search.evaluate(&mut h, &mut cell, None);
-            heap.push(cell);
-        }
-    }
-    // Cells whose bound meets the tolerance are finished; only their least bound is kept.
-    // The target only falls as `upper` falls, so a finished cell stays finished.
-    let mut finished = f64::INFINITY;
-    let lower = loop {
-        let Some(cell) = heap.pop() else {
-            break finished;
+    let mut search = SphereSearch::new(p, tol, &mut h);
+    search.run(&mut h, max_queries);
+    search.bracket()
+}
+
+/// The search as a resumable state, so that another method can run beside it and offer
+/// what it finds ([`SphereSearch::offer`]).
+pub struct SphereSearch {
+    search: Search,
+    heap: BinaryHeap<Cell>,
+    /// The least bound among cells already finished (their bound meets the tolerance). The
+    /// target only falls as `upper` falls, so a finished cell stays finished.
+    finished: f64,
+    /// Bumped when a new anchor arrives, so that waiting cells get bounded with it too.
+    anchor_round: u32,
+}
+
+impl SphereSearch {
+    /// Queries the centres of the 2p cube faces.
+    pub fn new(
+        p: usize,
+        tol: f64,
+        h: &mut impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
+    ) -> SphereSearch {
+        assert!((2..=MAX_DIM).contains(&p), "wrench dimension {p}");
+        let mut search = Search {
+            p,
+            upper: f64::INFINITY,
+            argmin: vec![0.0; p],
+            queries: 0,
+            reach: 0.0,
+            tol,
+            anchor: None,
         };
-        if cell.lower >= search.target() {
-            finished = finished.min(cell.lower);
-            continue;
-        }
-        if search.queries + 2 > max_queries {
-            break cell.lower.min(finished);
-        }
-        let j = cell.split_side(p);
-        let mid = 0.5 * (cell.lo[j] + cell.hi[j]);
-        let mut left = cell.clone();
-        left.hi[j] = mid;
-        let mut right = cell.clone();
-        right.lo[j] = mid;
-        for mut child in [left, right] {
-            search.evaluate(&mut h, &mut child, Some(&cell.w));
-            if child.lower >= search.target() {
-                finished = finished.min(child.lower);
-            } else {
-                heap.push(child);
+        let mut heap = BinaryHeap::new();
+        for axis in 0..p {
+            for sign in [1.0, -1.0] {
+                let mut cell = Cell {
+                    lower: f64::NEG_INFINITY,
+                    axis,
+                    sign,
+                    lo: [-1.0; MAX_DIM - 1],
+                    hi: [1.0; MAX_DIM - 1],
+                    w: [0.0; MAX_DIM],
+                    anchor_round: 0,
+                };
+                search.evaluate(h, &mut cell, None);
+                heap.push(cell);
             }
         }
-    };
-    Bracket {
-        lower: (lower - 1e-13 * search.reach).min(search.upper),
-        upper: search.upper,
-        argmin: search.argmin,
-        queries: search.queries,
+        SphereSearch {
+            search,
+            heap,
+            finished: f64::INFINITY,
+            anchor_round: 0,
+        }
+    }
+
+    /// Another method's least value with its direction, and a point of the set that every
+    /// cell may use for its bound (e.g. the foot of an inner polytope's nearest facet).
+    pub fn offer(&mut self, upper: f64, argmin: &[f64], anchor: Option<[f64; MAX_DIM]>) {
+        if upper < self.search.upper {
+            self.search.upper = upper;
+            self.search.argmin = argmin.to_vec();
+        }
+        if let Some(a) = anchor {
+            let reach = a.iter().map(|v| v.abs()).sum();
+            self.search.reach = self.search.reach.max(reach);
+            self.search.anchor = Some(a);
+            self.anchor_round += 1;
+        }
+    }
+
+    /// Queries made so far.
+    pub fn queries(&self) -> usize {
+        self.search.queries
+    }
+
+    /// Whether the bracket meets the tolerance.
+    pub fn done(&self) -> bool {
+        self.heap
+            .peek()
+            .is_none_or(|c| c.lower >= self.search.target())
+    }
+
+    /// Splits cells until the tolerance is met or `max_queries` queries have been made in
+    /// all; returns whether the tolerance is met.
+    pub fn run(
+        &mut self,
+        h: &mut impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
+        max_queries: usize,
+    ) -> bool {
+        let p = self.search.p;
+        while let Some(mut cell) = self.heap.pop() {
+            if cell.lower >= self.search.target() {
+                self.finished = self.finished.min(cell.lower);
+                continue;
+            }
+            if cell.anchor_round < self.anchor_round {
+                // Bound it with the newest anchor before paying for a split.
+                cell.anchor_round = self.anchor_round;
+                let before = cell.lower;
+                self.search.anchor_bound(&mut cell);
+                if cell.lower > before {
+                    self.heap.push(cell);
+                    continue;
+                }
+            }
+            if self.search.queries + 2 > max_queries {
+                self.heap.push(cell);
+                return false;
+            }
+            let j = cell.split_side(p);
+            let mid = 0.5 * (cell.lo[j] + cell.hi[j]);
+            let mut left = cell.clone();
+            left.hi[j] = mid;
+            let mut right = cell.clone();
+            right.lo[j] = mid;
+            for mut child in [left, right] {
+                child.anchor_round = self.anchor_round;
+                self.search.evaluate(h, &mut child, Some(&cell.w));
+                if child.lower >= self.search.target() {
+                    self.finished = self.finished.min(child.lower);
+                } else {
+                    self.heap.push(child);
+                }
+            }
+        }
+        true
+    }
+
+    /// The current bracket.
+    pub fn bracket(&self) -> Bracket {
+        let waiting = self.heap.peek().map_or(f64::INFINITY, |c| c.lower);
+        let lower = waiting.min(self.finished) - 1e-13 * self.search.reach;
+        Bracket {
+            lower: lower.min(self.search.upper),
+            upper: self.search.upper,
+            argmin: self.search.argmin.clone(),
+            queries: self.search.queries,
+        }
     }
 }
 
@@ -106,8 +189,10 @@ struct Cell {
     sign: f64,
     lo: [f64; MAX_DIM - 1],
     hi: [f64; MAX_DIM - 1],
-    /// The support point behind `lower` (the cell's own or its parent's).
+    /// The support point behind `lower` (the cell's own or its parent's, or their mean).
     w: [f64; MAX_DIM],
+    /// The anchor round its bound has seen.
+    anchor_round: u32,
 }
 
 impl PartialEq for Cell {
@@ -221,12 +306,26 @@ struct Search {
     /// The largest ‖w‖₁ seen: the scale of the rounding in the corner bounds.
     reach: f64,
     tol: f64,
+    /// A point of the set offered to every cell.
+    anchor: Option<[f64; MAX_DIM]>,
 }
 
 impl Search {
     /// Bounds at or above this already meet the tolerance.
     fn target(&self) -> f64 {
         self.upper * (1.0 - self.tol)
+    }
+
+    /// Raise a cell's bound with the anchor (and its mean with the cell's point) if that
+    /// helps. The anchor does not pass to the cell's children: it only helps near the
+    /// minimum, and the children have their own points.
+    fn anchor_bound(&self, cell: &mut Cell) {
+        if let Some(a) = &self.anchor {
+            if cell.lower < self.target() {
+                let [anchored, _, mixed] = cell.corner_bounds(self.p, a, &cell.w);
+                cell.lower = cell.lower.max(anchored).max(mixed);
+            }
+        }
     }
 
     /// Query the centre of a cell; keep the better of its own and its parent's bound.
@@ -262,6 +361,7 @@ impl Search {
         for i in 0..MAX_DIM {
             cell.w[i] = w[i] + best.1 * (pw[i] - w[i]);
         }
+        self.anchor_bound(cell);
     }
 }
 

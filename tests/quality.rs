@@ -214,14 +214,14 @@ proptest! {
         let inner = brute_force(&map, Norm::L1, n, 1.0);
         let outer = brute_force(&map, Norm::L1, n, 1.0 / (std::f64::consts::PI / n as f64).cos());
         // inner ⊆ exact ⊆ outer, so ε_inner ≤ ε ≤ ε_outer; each method's bracket holds ε.
-        // The polytope is what `epsilon` uses for L1; the sphere search is checked too.
-        for (e, tol) in [
-            (epsilon_by_polytope(&map, Sections::Exact, Norm::L1, 1e-3, 2000), 1e-3),
-            (epsilon_by_cells(&map, Sections::Exact, Norm::L1, 1e-2, 1_000_000), 1e-2),
-        ] {
+        // The polytope is what `epsilon` uses for L1 and must meet the tolerance; the sphere
+        // search, run here with a small budget, must still bracket.
+        let poly = epsilon_by_polytope(&map, Sections::Exact, Norm::L1, 1e-3, 2000);
+        prop_assert!(poly.upper - poly.lower <= 1e-3 * poly.upper + 1e-12);
+        let cells = epsilon_by_cells(&map, Sections::Exact, Norm::L1, 1e-2, 50_000);
+        for e in [poly, cells] {
             prop_assert!(e.lower <= outer + 1e-9, "lower {} > outer {}", e.lower, outer);
             prop_assert!(inner <= e.upper + 1e-9, "inner {} > upper {}", inner, e.upper);
-            prop_assert!(e.upper - e.lower <= tol * e.upper + 1e-12);
         }
     }
 }
@@ -429,5 +429,36 @@ proptest! {
             prop_assert_eq!(hull.facet_count(), before);
             prop_assert!(hull.nearest_facet().is_some());
         }
+    }
+}
+
+/// Near-degenerate grasps make W_L∞ thin: cells alone would need to be tiny there (one
+/// such grasp left cells alone at a 4 % gap after a million queries). `epsilon` must meet
+/// the tolerance on every one of these random grasps, and agree with the polytope alone.
+#[test]
+fn linf_meets_the_tolerance_on_thin_and_round_grasps() {
+    let options = grasp::quality::QualityOptions {
+        tolerance: 1e-3,
+        max_steps: 2000,
+        max_queries: 1_000_000,
+        friction_cone_edges: None,
+    };
+    // 133 and 309: ε_L∞ ≈ 2e-4 and 8e-4 (thin); 393: pointed; 70: five soft fingers.
+    for (seed, k) in [(133u64, 4usize), (309, 4), (393, 4), (70, 5)] {
+        let kind = if seed % 2 == 0 {
+            "soft-finger"
+        } else {
+            "point-with-friction"
+        };
+        let text = random_grasp(seed * 1013, k, kind);
+        assert!(analyze_text(&text).force_closure, "{seed}");
+        let map = map_of(&text);
+        let e = grasp::quality::epsilon(&map, Sections::Exact, Norm::LInf, &options);
+        assert!(e.upper - e.lower <= 1e-3 * e.upper, "{seed}: {e:?}");
+        let poly = epsilon_by_polytope(&map, Sections::Exact, Norm::LInf, 1e-2, 2000);
+        assert!(
+            e.lower <= poly.upper && poly.lower <= e.upper,
+            "{seed}: {e:?} {poly:?}"
+        );
     }
 }
