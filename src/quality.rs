@@ -3,10 +3,10 @@
 //!
 //! ε = min over unit u of h_W(u). Support points of W are closed-form (each contact's
 //! maximiser, [`crate::contact::Cone::support`]), and every queried h_W(u) bounds ε from
-//! above. The lower bound comes from one of two methods (see [`epsilon`]): for ε_L1 an inner
-//! polytope of support points ([`crate::hull::Hull`]), whose nearest facet lies inside W; for
-//! ε_L∞ a branch and bound over the sphere of directions ([`crate::sphere`]), whose cells
-//! carry linear lower bounds of h_W. All of it runs on the unit-free map G_u.
+//! above. Lower bounds come from an inner polytope of support points ([`crate::hull::Hull`]),
+//! whose nearest facet lies inside W, and for ε_L∞ also from a branch and bound over the
+//! sphere of directions ([`crate::sphere`]), whose cells carry linear lower bounds of h_W;
+//! [`epsilon`] says which runs when. All of it runs on the unit-free map G_u.
 
 use serde::Serialize;
 
@@ -71,7 +71,7 @@ pub struct Quality {
 pub struct QualityOptions {
     /// Stop when upper − lower ≤ this · upper.
     pub tolerance: f64,
-    /// Cap on the inner polytope's refinement steps (ε_L1).
+    /// Cap on the inner polytope's refinement steps.
     pub max_steps: usize,
     /// Cap on the sphere search's support queries (ε_L∞).
     pub max_queries: usize,

@@ -24,7 +24,7 @@ pub struct Settings {
     pub solver_refine: bool,
     /// Relative gap `upper − lower ≤ this · upper` at which ε stops (theory §5). Default 1e-3.
     pub epsilon_tolerance: f64,
-    /// Cap on the refinement steps of ε_L1's inner polytope. Default 2000.
+    /// Cap on the refinement steps of ε's inner polytope. Default 2000.
     pub epsilon_max_steps: usize,
     /// Cap on the support queries of ε_L∞'s sphere search (each unfinished cell holds
     /// ~150 bytes, so this also bounds memory). Default 1,000,000.
