@@ -121,6 +121,57 @@ fn same_singular_values(a: &Rec, b: &Rec) {
     }
 }
 
+/// ε brackets of two analyses of the same grasp must overlap (each holds the true ε).
+fn same_epsilon(a: &Rec, b: &Rec) {
+    let (qa, qb) = (a.quality.as_ref().unwrap(), b.quality.as_ref().unwrap());
+    for (x, y) in [
+        (&qa.epsilon_l1, &qb.epsilon_l1),
+        (&qa.epsilon_linf, &qb.epsilon_linf),
+    ] {
+        let slack = 1e-9 * (1.0 + x.upper.max(y.upper));
+        assert!(
+            x.lower <= y.upper + slack && y.lower <= x.upper + slack,
+            "ε {x:?} vs {y:?}"
+        );
+    }
+}
+
+fn with_quality() -> grasp::Options {
+    let mut o = options();
+    o.quality = true;
+    o
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, .. ProptestConfig::default() })]
+
+    /// Quality, on fewer cases (each analysis computes two ε brackets): the same under a
+    /// rigid motion given in world coordinates, and under reordering the contacts.
+    #[test]
+    fn epsilon_under_rigid_motion_and_reordering(cs in grasp(),
+                                                 q in prop::array::uniform4(-1.0f64..1.0),
+                                                 t in prop::array::uniform3(-5.0f64..5.0),
+                                                 seed in any::<u64>()) {
+        prop_assume!(q.iter().map(|x| x * x).sum::<f64>() > 0.1);
+        let base = analyze_with(&toml(&cs, "", false), &with_quality());
+        let r = rot(q);
+        let moved: Vec<C> = cs.iter().map(|c| {
+            let p = apply(&r, c.p);
+            C { p: [p[0] + t[0], p[1] + t[1], p[2] + t[2]], n: apply(&r, c.n), ..c.clone() }
+        }).collect();
+        let header = format!("[object]\nposition = {}\nquaternion = {}\n", fmt(&t), fmt(&q));
+        let rec = analyze_with(&toml(&moved, &header, true), &with_quality());
+        same_epsilon(&base, &rec);
+        let mut shuffled = cs.clone();
+        let k = shuffled.len();
+        for i in (1..k).rev() {
+            let j = (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64) >> 33) as usize % (i + 1);
+            shuffled.swap(i, j);
+        }
+        same_epsilon(&base, &analyze_with(&toml(&shuffled, "", false), &with_quality()));
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
 
