@@ -92,6 +92,7 @@ fn quality(c: &mut Criterion) {
         max_steps: settings.epsilon_max_steps,
         max_queries: settings.epsilon_max_queries,
         friction_cone_edges: None,
+        linf: true,
     };
     let mut g = c.benchmark_group("epsilon");
     for k in [3, 4, 8, 16, 64] {

@@ -34,6 +34,9 @@ pub struct Options {
     pub quality: bool,
     /// Also compute quality on N-edge inscribed pyramids, for comparison.
     pub friction_cone_edges: Option<usize>,
+    /// Leave `quality.epsilon_linf` out: `grasp check` needs only ε_L1 for `min_epsilon`,
+    /// and its non-JSON reports never show ε_L∞, which costs several times more.
+    pub skip_epsilon_linf: bool,
 }
 
 /// A file's record together with its expectations (for `grasp check`).
@@ -98,6 +101,7 @@ pub fn analyze(source: &str, grasp: &Grasp, options: &Options) -> Result<Report,
                 max_steps: settings.epsilon_max_steps,
                 max_queries: settings.epsilon_max_queries,
                 friction_cone_edges: options.friction_cone_edges,
+                linf: !options.skip_epsilon_linf,
             },
         )
     });

@@ -143,6 +143,7 @@ fn check(args: CheckArgs) -> ExitCode {
 
     let mut options = Options::default();
     options.settings.epsilon_tolerance = args.epsilon_tolerance;
+    options.skip_epsilon_linf = !matches!(args.format, FormatName::Json);
     let name = match args.format {
         FormatName::Brief => "brief",
         FormatName::Junit => "junit",

@@ -58,7 +58,9 @@ pub struct Linearized {
 pub struct Quality {
     pub characteristic_length: f64,
     pub epsilon_l1: Epsilon,
-    pub epsilon_linf: Epsilon,
+    /// None only when the caller asked not to compute it ([`QualityOptions::linf`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon_linf: Option<Epsilon>,
     pub min_singular_value: f64,
     pub isotropy: f64,
     pub ellipsoid_volume: f64,
@@ -76,6 +78,9 @@ pub struct QualityOptions {
     /// Cap on the sphere search's support queries (ε_L∞).
     pub max_queries: usize,
     pub friction_cone_edges: Option<usize>,
+    /// Compute ε_L∞ of the exact cones (costlier than ε_L1); `grasp check` turns it off for
+    /// reports that never show it.
+    pub linf: bool,
 }
 
 /// All quality measures. `closed` is the force-closure verdict and `weak` a unit direction
@@ -116,7 +121,7 @@ pub fn quality(
     // The two measures are independent: compute them side by side.
     let (epsilon_l1, epsilon_linf) = rayon::join(
         || eps(Sections::Exact, Norm::L1),
-        || eps(Sections::Exact, Norm::LInf),
+        || options.linf.then(|| eps(Sections::Exact, Norm::LInf)),
     );
     Quality {
         characteristic_length: map.length,

@@ -252,6 +252,32 @@ fn expectations_on_margin_epsilon_and_loads() {
     );
 }
 
+/// The JSON report carries the whole `quality` object, ε_L∞ included; the other formats
+/// show only ε_L1 (for `min_epsilon`), so ε_L∞ is not computed for them.
+#[test]
+fn json_reports_keep_epsilon_linf() {
+    let t = tempfile::tempdir().unwrap();
+    fs::write(
+        t.path().join("eps.toml"),
+        CLOSED.to_string() + "[expect]\nmin_epsilon = 0.19\n",
+    )
+    .unwrap();
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "json", "."]),
+        0,
+    );
+    let rec: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    let q = &rec["quality"];
+    for key in ["epsilon_l1", "epsilon_linf"] {
+        let (lo, hi) = (q[key]["lower"].as_f64(), q[key]["upper"].as_f64());
+        assert!(lo.unwrap() > 0.0 && lo <= hi, "{key}: {text}");
+    }
+    let brief = stdout(grasp().current_dir(t.path()).args(["check", "."]), 0);
+    assert!(brief.starts_with("ok ./eps.toml"), "{brief}");
+}
+
 #[test]
 fn missing_paths_and_explicit_files() {
     let t = tempfile::tempdir().unwrap();

@@ -442,6 +442,7 @@ fn linf_meets_the_tolerance_on_thin_and_round_grasps() {
         max_steps: 2000,
         max_queries: 1_000_000,
         friction_cone_edges: None,
+        linf: true,
     };
     // 133 and 309: ε_L∞ ≈ 2e-4 and 8e-4 (thin); 393: pointed; 70: five soft fingers.
     for (seed, k) in [(133u64, 4usize), (309, 4), (393, 4), (70, 5)] {
