@@ -121,6 +121,43 @@ fn same_singular_values(a: &Rec, b: &Rec) {
     }
 }
 
+/// The grasp moved rigidly by rotation `q` (a quaternion) and translation `t`, written in
+/// world coordinates with the object's pose in `[object]`.
+fn moved(cs: &[C], q: [f64; 4], t: [f64; 3]) -> String {
+    let r = rot(q);
+    let moved: Vec<C> = cs
+        .iter()
+        .map(|c| {
+            let p = apply(&r, c.p);
+            C {
+                p: [p[0] + t[0], p[1] + t[1], p[2] + t[2]],
+                n: apply(&r, c.n),
+                ..c.clone()
+            }
+        })
+        .collect();
+    let header = format!(
+        "[object]\nposition = {}\nquaternion = {}\n",
+        fmt(&t),
+        fmt(&q)
+    );
+    toml(&moved, &header, true)
+}
+
+/// The contacts in a deterministic permutation drawn from `seed`.
+fn shuffled(cs: &[C], seed: u64) -> Vec<C> {
+    let mut out = cs.to_vec();
+    for i in (1..out.len()).rev() {
+        let j = (seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(i as u64)
+            >> 33) as usize
+            % (i + 1);
+        out.swap(i, j);
+    }
+    out
+}
+
 /// ε brackets of two analyses of the same grasp must overlap (each holds the true ε).
 fn same_epsilon(a: &Rec, b: &Rec) {
     let (qa, qb) = (a.quality.as_ref().unwrap(), b.quality.as_ref().unwrap());
@@ -154,21 +191,9 @@ proptest! {
                                                  seed in any::<u64>()) {
         prop_assume!(q.iter().map(|x| x * x).sum::<f64>() > 0.1);
         let base = analyze_with(&toml(&cs, "", false), &with_quality());
-        let r = rot(q);
-        let moved: Vec<C> = cs.iter().map(|c| {
-            let p = apply(&r, c.p);
-            C { p: [p[0] + t[0], p[1] + t[1], p[2] + t[2]], n: apply(&r, c.n), ..c.clone() }
-        }).collect();
-        let header = format!("[object]\nposition = {}\nquaternion = {}\n", fmt(&t), fmt(&q));
-        let rec = analyze_with(&toml(&moved, &header, true), &with_quality());
+        let rec = analyze_with(&moved(&cs, q, t), &with_quality());
         same_epsilon(&base, &rec);
-        let mut shuffled = cs.clone();
-        let k = shuffled.len();
-        for i in (1..k).rev() {
-            let j = (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64) >> 33) as usize % (i + 1);
-            shuffled.swap(i, j);
-        }
-        same_epsilon(&base, &analyze_with(&toml(&shuffled, "", false), &with_quality()));
+        same_epsilon(&base, &analyze_with(&toml(&shuffled(&cs, seed), "", false), &with_quality()));
     }
 }
 
@@ -181,13 +206,7 @@ proptest! {
                                          t in prop::array::uniform3(-5.0f64..5.0)) {
         prop_assume!(q.iter().map(|x| x * x).sum::<f64>() > 0.1);
         let base = analyze_text(&toml(&cs, "", false));
-        let r = rot(q);
-        let moved: Vec<C> = cs.iter().map(|c| {
-            let p = apply(&r, c.p);
-            C { p: [p[0] + t[0], p[1] + t[1], p[2] + t[2]], n: apply(&r, c.n), ..c.clone() }
-        }).collect();
-        let header = format!("[object]\nposition = {}\nquaternion = {}\n", fmt(&t), fmt(&q));
-        let rec = analyze_text(&toml(&moved, &header, true));
+        let rec = analyze_text(&moved(&cs, q, t));
         same_verdict(&base, &rec);
         same_margin(&base, &rec);
         same_singular_values(&base, &rec);
@@ -196,15 +215,8 @@ proptest! {
 
     #[test]
     fn reordering_contacts(cs in grasp(), seed in any::<u64>()) {
-        let mut shuffled = cs.clone();
-        // a deterministic permutation from the seed
-        let k = shuffled.len();
-        for i in (1..k).rev() {
-            let j = (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64) >> 33) as usize % (i + 1);
-            shuffled.swap(i, j);
-        }
         let a = analyze_text(&toml(&cs, "", false));
-        let b = analyze_text(&toml(&shuffled, "", false));
+        let b = analyze_text(&toml(&shuffled(&cs, seed), "", false));
         same_verdict(&a, &b);
         same_margin(&a, &b);
         same_singular_values(&a, &b);
