@@ -273,10 +273,9 @@ impl<'a> SupportFn<'a> {
 /// 6-D, the sphere search does not), but thin or pointed for some grasps (where the sphere
 /// search's cells would have to be tiny, and the polytope is quick). So the two run in
 /// turns, the polytope with a quarter of the sphere search's work, both shares doubling
-/// each turn, and trade what they find: the least upper bound,
-/// and the foot of the polytope's nearest facet as a point for the cells' bounds. Both lower
-/// bounds are proven, so the larger stands. Everything is counted, not timed: the same input
-/// gives the same output.
+/// each turn, and trade what they find: the least upper bound, and the foot of the
+/// polytope's nearest facet as a point for the cells' bounds. Both lower bounds are proven,
+/// so the larger stands. Work is counted, not timed: the same input gives the same output.
 pub fn epsilon(
     map: &GraspMap,
     sections: Sections,
@@ -299,6 +298,7 @@ pub fn epsilon(
     let (per_query, per_facet) = work_units(map);
     let mut share = 256 * per_query;
     loop {
+        let progress = (cells.queries(), poly.steps);
         let (e, _) = poly.bracket();
         cells.offer(e.upper, &e.weakest_wrench, poly.foot());
         let queries = (cells.queries() + share / per_query).min(options.max_queries);
@@ -314,8 +314,8 @@ pub fn epsilon(
         if poly.met() {
             break;
         }
-        let out_of_queries = cells.queries() + 2 > options.max_queries;
-        if out_of_queries && (poly.steps >= options.max_steps || poly.stalled) {
+        // Both out of budget (or unable to move): the bounds stand, wider than asked.
+        if progress == (cells.queries(), poly.steps) {
             break;
         }
         share *= 2;

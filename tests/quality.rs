@@ -463,3 +463,32 @@ fn linf_meets_the_tolerance_on_thin_and_round_grasps() {
         );
     }
 }
+
+/// With tiny caps the search stops early, and the bracket it returns still holds ε (as
+/// computed to 1e-3 with the default caps).
+#[test]
+fn caps_stop_the_search_with_a_valid_bracket() {
+    let text = random_grasp(5, 12, "soft-finger");
+    assert!(analyze_text(&text).force_closure);
+    let map = map_of(&text);
+    let mut options = grasp::quality::QualityOptions {
+        tolerance: 1e-3,
+        max_steps: 2000,
+        max_queries: 1_000_000,
+        friction_cone_edges: None,
+        linf: true,
+    };
+    let full = grasp::quality::epsilon(&map, Sections::Exact, Norm::LInf, &options);
+    assert!(full.upper - full.lower <= 1e-3 * full.upper);
+    options.max_steps = 3;
+    options.max_queries = 300;
+    let capped = grasp::quality::epsilon(&map, Sections::Exact, Norm::LInf, &options);
+    assert!(
+        capped.upper - capped.lower > 1e-3 * capped.upper,
+        "{capped:?}"
+    );
+    assert!(
+        capped.lower <= full.upper && full.lower <= capped.upper,
+        "{capped:?} {full:?}"
+    );
+}
