@@ -229,44 +229,49 @@ impl Cell {
         x
     }
 
-    /// min over the box's corners v of w·v/‖v‖ for w = a, b and (a + b)/2: lower bounds of
-    /// h(x)/‖x‖ on the cell (the mean is a point of W too). One pass over the corners.
-    fn corner_bounds(&self, p: usize, a: &[f64; MAX_DIM], b: &[f64; MAX_DIM]) -> [f64; 3] {
+    /// For each w in `lines`, min over the box's corners v of w·v/‖v‖: a lower bound of
+    /// h(x)/‖x‖ on the cell when w ∈ W. One pass over the corners in Gray-code order, so
+    /// each step changes one coordinate (one add per line; the rounding this accumulates is
+    /// far below the allowance in [`SphereSearch::bracket`]).
+    fn corner_mins<const L: usize>(&self, p: usize, lines: &[[f64; MAX_DIM]; L]) -> [f64; L] {
         let m = p - 1;
-        // w·v is the fixed axis's term plus one term per free coordinate, and so is ‖v‖².
-        let mut da = [[0.0; 2]; MAX_DIM - 1];
-        let mut db = [[0.0; 2]; MAX_DIM - 1];
-        let mut sq = [[0.0; 2]; MAX_DIM - 1];
-        let (mut base_a, mut base_b) = (0.0, 0.0);
+        // The free coordinates' indices in R^p, and each line's step when one flips.
+        let mut free = [0; MAX_DIM - 1];
         let mut j = 0;
         for i in 0..p {
-            if i == self.axis {
-                base_a = a[i] * self.sign;
-                base_b = b[i] * self.sign;
-            } else {
-                let (lo, hi) = (self.lo[j], self.hi[j]);
-                da[j] = [a[i] * lo, a[i] * hi];
-                db[j] = [b[i] * lo, b[i] * hi];
-                sq[j] = [lo * lo, hi * hi];
+            if i != self.axis {
+                free[j] = i;
                 j += 1;
             }
         }
-        let mut best = [f64::INFINITY; 3];
-        for bits in 0usize..(1 << m) {
-            let (mut va, mut vb, mut n2) = (base_a, base_b, 1.0);
-            for j in 0..m {
-                let s = bits >> j & 1;
-                va += da[j][s];
-                vb += db[j][s];
-                n2 += sq[j][s];
-            }
-            let inv = 1.0 / n2.sqrt();
-            let (va, vb) = (va * inv, vb * inv);
-            best[0] = best[0].min(va);
-            best[1] = best[1].min(vb);
-            best[2] = best[2].min(0.5 * (va + vb));
+        let mut value = [0.0; L];
+        for (v, w) in value.iter_mut().zip(lines) {
+            *v = w[self.axis] * self.sign + (0..m).map(|j| w[free[j]] * self.lo[j]).sum::<f64>();
         }
-        best
+        let mut n2 = 1.0 + (0..m).map(|j| self.lo[j] * self.lo[j]).sum::<f64>();
+        let mut at_hi = [false; MAX_DIM - 1];
+        let mut best = [f64::INFINITY; L];
+        for step in 0usize..(1 << m) {
+            if step > 0 {
+                let j = step.trailing_zeros() as usize;
+                let (from, to) = if at_hi[j] {
+                    (self.hi[j], self.lo[j])
+                } else {
+                    (self.lo[j], self.hi[j])
+                };
+                at_hi[j] = !at_hi[j];
+                for (v, w) in value.iter_mut().zip(lines) {
+                    *v += w[free[j]] * (to - from);
+                }
+                n2 += to * to - from * from;
+            }
+            // v/‖v‖ is ordered like v·|v|/‖v‖², which needs no square root per corner.
+            let inv = 1.0 / n2;
+            for (b, v) in best.iter_mut().zip(&value) {
+                *b = b.min(v * v.abs() * inv);
+            }
+        }
+        best.map(|t| t.signum() * t.abs().sqrt())
     }
 
     /// Which face coordinate to halve: among the widest sides, the one along which the
@@ -297,6 +302,11 @@ impl Cell {
     }
 }
 
+/// (a + b) / 2.
+fn mean(a: &[f64; MAX_DIM], b: &[f64; MAX_DIM]) -> [f64; MAX_DIM] {
+    std::array::from_fn(|i| 0.5 * (a[i] + b[i]))
+}
+
 /// The search's running state: the least query so far.
 struct Search {
     p: usize,
@@ -322,7 +332,7 @@ impl Search {
     fn anchor_bound(&self, cell: &mut Cell) {
         if let Some(a) = &self.anchor {
             if cell.lower < self.target() {
-                let [anchored, _, mixed] = cell.corner_bounds(self.p, a, &cell.w);
+                let [anchored, mixed] = cell.corner_mins(self.p, &[*a, mean(a, &cell.w)]);
                 cell.lower = cell.lower.max(anchored).max(mixed);
             }
         }
@@ -348,20 +358,22 @@ impl Search {
         }
         // With no parent, the cell's own point is bounded twice over; that costs nothing.
         let pw = parent.unwrap_or(&w);
-        // Any convex combination of two points of W is in W, so its linear function bounds
-        // h too; the midpoint helps where W has a vertex or an edge (W_L1's pointed parts).
-        let [own, inherited, mean] = cell.corner_bounds(p, &w, pw);
+        // Any convex combination of points of W is in W, so its linear function bounds h
+        // too; midpoints help where W has a vertex or an edge. The anchor (see `offer`) and
+        // its midpoint with the cell's point only bound: children do not inherit them.
+        let anchor = self.anchor.unwrap_or(w);
+        let [own, inherited, mixed, anchored, anchor_mixed] =
+            cell.corner_mins(p, &[w, *pw, mean(&w, pw), anchor, mean(&anchor, &w)]);
         let mut best = (own, 0.0);
-        for (v, l) in [(mean, 0.5), (inherited, 1.0)] {
+        for (v, l) in [(mixed, 0.5), (inherited, 1.0)] {
             if v > best.0 {
                 best = (v, l);
             }
         }
-        cell.lower = best.0;
         for i in 0..MAX_DIM {
             cell.w[i] = w[i] + best.1 * (pw[i] - w[i]);
         }
-        self.anchor_bound(cell);
+        cell.lower = best.0.max(anchored).max(anchor_mixed);
     }
 }
 
