@@ -268,7 +268,8 @@ impl<'a> SupportFn<'a> {
 }
 
 /// ε of theory §5 with its bracket. W_L1 is the hull of k pointed cones, which a small
-/// polytope of support points bounds tightly, so it gets the inner polytope alone. W_L∞ is
+/// polytope of support points bounds tightly, so it gets the inner polytope first, and the
+/// turns below only if that stops short of the tolerance. W_L∞ is
 /// a Minkowski sum: round when k is large (a polytope would need a huge number of facets in
 /// 6-D, the sphere search does not), but thin or pointed for some grasps (where the sphere
 /// search's cells would have to be tiny, and the polytope is quick). So the two run in
@@ -286,11 +287,12 @@ pub fn epsilon(
     let mut poly = Polytope::new(map, sections, norm, tol);
     if norm == Norm::L1 {
         poly.run(options.max_steps, usize::MAX);
-        return poly.epsilon();
     }
     if poly.met() {
         return poly.epsilon();
     }
+    // For L1 this is the fallback: the polytope stalled (an insertion it could not make
+    // consistent on near-degenerate points) or ran out of steps.
     let p = map.wrench_dim();
     let mut support = SupportFn::new(map, sections, norm);
     let mut h = |u: &[f64]| support.eval(u);

@@ -492,3 +492,48 @@ fn caps_stop_the_search_with_a_valid_bracket() {
         "{capped:?} {full:?}"
     );
 }
+
+/// A mixed grasp (frictionless, point and soft contacts) on which the inner polytope stalls:
+/// it cannot make one insertion consistent, and alone stopped at [0.0326, 0.0649]. The
+/// sphere search takes over, and ε_L1 still meets the tolerance; the sphere search alone,
+/// an independent bracket, agrees.
+#[test]
+fn l1_falls_back_to_the_sphere_search_when_the_polytope_stalls() {
+    let text = r#"
+[[contact]]
+type = "point-with-friction"
+position = [0.0004148233897639279, 0.438580415885554, 0.898691853041525]
+normal = [-0.38423886458703826, -0.6548535862877415, -1.2337636713737088]
+mu = 0.6700626826479722
+[[contact]]
+type = "soft-finger"
+position = [0.015703739903165353, -0.08582328759820716, -0.996186606946153]
+normal = [0.0998574537883583, 0.30229091828997606, 0.778603503451433]
+mu = 0.24190959827413228
+gamma = 0.08239375829672438
+[[contact]]
+type = "frictionless"
+position = [0.8920791339596662, 0.4481704408520977, -0.05777607376940876]
+normal = [-0.6104720653370375, -0.817708522020629, 0.45072515894305]
+[[contact]]
+type = "point-with-friction"
+position = [-0.2482484137742832, -0.2157028407292421, 0.9443754600580679]
+normal = [-0.024199889535666763, -0.07188486102905497, -1.0393585870468658]
+mu = 0.1887600284884851
+"#;
+    let map = map_of(text);
+    let options = grasp::quality::QualityOptions {
+        tolerance: 1e-3,
+        max_steps: 2000,
+        max_queries: 1_000_000,
+        friction_cone_edges: None,
+        linf: true,
+    };
+    let e = grasp::quality::epsilon(&map, Sections::Exact, Norm::L1, &options);
+    assert!(e.upper - e.lower <= 1e-3 * e.upper, "{e:?}");
+    let cells = epsilon_by_cells(&map, Sections::Exact, Norm::L1, 1e-2, 1_000_000);
+    assert!(
+        e.lower <= cells.upper && cells.lower <= e.upper,
+        "{e:?} {cells:?}"
+    );
+}
