@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use grasp::grasp_map::GraspMap;
 use grasp::hull::Hull;
-use grasp::quality::{epsilon_by_cells, epsilon_by_polytope, Norm, Sections};
+use grasp::quality::{epsilon_by_cells, epsilon_by_polytope, Epsilon, Norm, Sections};
 use proptest::prelude::*;
 
 fn with_quality() -> grasp::Options {
@@ -197,6 +197,26 @@ fn random_grasp(seed: u64, k: usize, kind: &str) -> String {
     s
 }
 
+/// The caps and tolerance `grasp analyze` uses.
+fn default_options() -> grasp::quality::QualityOptions {
+    let settings = grasp::Settings::default();
+    grasp::quality::QualityOptions {
+        tolerance: settings.epsilon_tolerance,
+        max_steps: settings.epsilon_max_steps,
+        max_queries: settings.epsilon_max_queries,
+        friction_cone_edges: None,
+        linf: true,
+    }
+}
+
+/// Two brackets of the same ε must overlap (each holds it).
+fn assert_overlap(a: &Epsilon, b: &Epsilon, what: &str) {
+    assert!(
+        a.lower <= b.upper && b.lower <= a.upper,
+        "{what}: {a:?} vs {b:?}"
+    );
+}
+
 fn map_of(text: &str) -> GraspMap {
     GraspMap::new(&grasp::input::parse_grasp(text, &Default::default()).unwrap())
 }
@@ -284,10 +304,7 @@ fn linf_methods_agree_on_many_contacts() {
             cells.upper - cells.lower <= 1e-3 * cells.upper,
             "{k}: {cells:?}"
         );
-        assert!(
-            cells.lower <= poly.upper && poly.lower <= cells.upper,
-            "{k}: {cells:?} {poly:?}"
-        );
+        assert_overlap(&cells, &poly, &format!("k = {k}"));
     }
 }
 
@@ -437,13 +454,7 @@ proptest! {
 /// the tolerance on every one of these random grasps, and agree with the polytope alone.
 #[test]
 fn linf_meets_the_tolerance_on_thin_and_round_grasps() {
-    let options = grasp::quality::QualityOptions {
-        tolerance: 1e-3,
-        max_steps: 2000,
-        max_queries: 1_000_000,
-        friction_cone_edges: None,
-        linf: true,
-    };
+    let options = default_options();
     // 133 and 309: ε_L∞ ≈ 2e-4 and 8e-4 (thin); 393: pointed; 70: five soft fingers.
     for (seed, k) in [(133u64, 4usize), (309, 4), (393, 4), (70, 5)] {
         let kind = if seed % 2 == 0 {
@@ -457,10 +468,7 @@ fn linf_meets_the_tolerance_on_thin_and_round_grasps() {
         let e = grasp::quality::epsilon(&map, Sections::Exact, Norm::LInf, &options);
         assert!(e.upper - e.lower <= 1e-3 * e.upper, "{seed}: {e:?}");
         let poly = epsilon_by_polytope(&map, Sections::Exact, Norm::LInf, 1e-2, 2000);
-        assert!(
-            e.lower <= poly.upper && poly.lower <= e.upper,
-            "{seed}: {e:?} {poly:?}"
-        );
+        assert_overlap(&e, &poly, &format!("seed {seed}"));
     }
 }
 
@@ -471,13 +479,7 @@ fn caps_stop_the_search_with_a_valid_bracket() {
     let text = random_grasp(5, 12, "soft-finger");
     assert!(analyze_text(&text).force_closure);
     let map = map_of(&text);
-    let mut options = grasp::quality::QualityOptions {
-        tolerance: 1e-3,
-        max_steps: 2000,
-        max_queries: 1_000_000,
-        friction_cone_edges: None,
-        linf: true,
-    };
+    let mut options = default_options();
     let full = grasp::quality::epsilon(&map, Sections::Exact, Norm::LInf, &options);
     assert!(full.upper - full.lower <= 1e-3 * full.upper);
     options.max_steps = 3;
@@ -487,10 +489,7 @@ fn caps_stop_the_search_with_a_valid_bracket() {
         capped.upper - capped.lower > 1e-3 * capped.upper,
         "{capped:?}"
     );
-    assert!(
-        capped.lower <= full.upper && full.lower <= capped.upper,
-        "{capped:?} {full:?}"
-    );
+    assert_overlap(&capped, &full, "capped");
 }
 
 /// A mixed grasp (frictionless, point and soft contacts) on which the inner polytope stalls:
@@ -522,18 +521,9 @@ normal = [-0.024199889535666763, -0.07188486102905497, -1.0393585870468658]
 mu = 0.1887600284884851
 "#;
     let map = map_of(text);
-    let options = grasp::quality::QualityOptions {
-        tolerance: 1e-3,
-        max_steps: 2000,
-        max_queries: 1_000_000,
-        friction_cone_edges: None,
-        linf: true,
-    };
+    let options = default_options();
     let e = grasp::quality::epsilon(&map, Sections::Exact, Norm::L1, &options);
     assert!(e.upper - e.lower <= 1e-3 * e.upper, "{e:?}");
     let cells = epsilon_by_cells(&map, Sections::Exact, Norm::L1, 1e-2, 1_000_000);
-    assert!(
-        e.lower <= cells.upper && cells.lower <= e.upper,
-        "{e:?} {cells:?}"
-    );
+    assert_overlap(&e, &cells, "stalled polytope");
 }
