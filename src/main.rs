@@ -78,7 +78,8 @@ enum FormatName {
     Junit,
     /// GitHub Actions `::error` annotations
     Github,
-    /// The analyze records with an `expect` object added (JSON Lines)
+    /// The analyze records with an `expect` object added (JSON Lines). The only format
+    /// that shows ε_L∞, so the only one that computes it for `min_epsilon` files
     Json,
 }
 
