@@ -102,7 +102,8 @@ impl SphereSearch {
             self.search.upper = upper;
             self.search.argmin = argmin.to_vec();
         }
-        if let Some(a) = anchor {
+        // A new anchor makes waiting cells worth bounding again; the same one does not.
+        if let Some(a) = anchor.filter(|a| self.search.anchor != Some(*a)) {
             let reach = a.iter().map(|v| v.abs()).sum();
             self.search.reach = self.search.reach.max(reach);
             self.search.anchor = Some(a);
@@ -113,13 +114,6 @@ impl SphereSearch {
     /// Queries made so far.
     pub fn queries(&self) -> usize {
         self.search.queries
-    }
-
-    /// Whether the bracket meets the tolerance.
-    pub fn done(&self) -> bool {
-        self.heap
-            .peek()
-            .is_none_or(|c| c.lower >= self.search.target())
     }
 
     /// Splits cells until the tolerance is met or `max_queries` queries have been made in
