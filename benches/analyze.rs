@@ -2,8 +2,10 @@
 //! Run: `cargo bench --bench analyze`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use grasp::closure::{margin_program, MarginForm};
+use grasp::batch::Analysed;
+use grasp::closure::margin_program;
 use grasp::grasp_map::{rank, GraspMap};
+use grasp::socp::Attempt;
 use grasp::{Options, Settings};
 use std::hint::black_box;
 
@@ -30,14 +32,26 @@ pub fn sphere_grasp(k: usize, kind: &str) -> String {
     s
 }
 
+/// Bytes to a JSON line: what `grasp analyze` does per file, less reading it.
+fn line(bytes: &[u8], options: &Options) -> String {
+    let result = grasp::load(bytes, &options.settings)
+        .and_then(|g| grasp::analyze(&g, options).map(|a| (g, a)));
+    let analysed = Analysed {
+        source: "bench.toml".into(),
+        result,
+    };
+    serde_json::to_string(&analysed.record()).unwrap()
+}
+
 fn whole(c: &mut Criterion) {
     let options = Options::default();
     let mut g = c.benchmark_group("analyze");
     for k in [4, 16, 64, 256, 1024] {
         for kind in ["point-with-friction", "soft-finger"] {
             let text = sphere_grasp(k, kind);
+            assert!(line(text.as_bytes(), &options).contains("\"force_closure\":true"));
             g.bench_with_input(BenchmarkId::new(kind, k), &text, |b, text| {
-                b.iter(|| grasp::analyze_bytes("bench.toml", black_box(text.as_bytes()), &options))
+                b.iter(|| line(black_box(text.as_bytes()), &options))
             });
         }
     }
@@ -50,19 +64,23 @@ fn parts(c: &mut Criterion) {
     for k in [4, 1024] {
         let text = sphere_grasp(k, "point-with-friction");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
-        let map = GraspMap::new(&grasp);
-        let prog = margin_program(&map, MarginForm::UnitFree);
+        let map = GraspMap::new(&grasp).unwrap();
+        let prog = margin_program(&map);
+        let r = rank(&map, &settings);
         g.bench_function(BenchmarkId::new("parse", k), |b| {
             b.iter(|| grasp::input::parse_grasp(black_box(&text), &settings))
         });
         g.bench_function(BenchmarkId::new("grasp_map+svd", k), |b| {
-            b.iter(|| rank(&GraspMap::new(black_box(&grasp)), &settings))
+            b.iter(|| rank(&GraspMap::new(black_box(&grasp)).unwrap(), &settings))
         });
         g.bench_function(BenchmarkId::new("socp_setup", k), |b| {
-            b.iter(|| black_box(&prog).setup(&settings))
+            b.iter(|| black_box(&prog).setup(&settings.solver, Attempt::Fast))
         });
-        g.bench_function(BenchmarkId::new("socp_setup+solve", k), |b| {
-            b.iter(|| black_box(&prog).solve(&settings))
+        g.bench_function(BenchmarkId::new("socp_solve_reused", k), |b| {
+            b.iter(|| black_box(&prog).solve(&settings.solver))
+        });
+        g.bench_function(BenchmarkId::new("closure", k), |b| {
+            b.iter(|| grasp::closure::closure(black_box(&map), &r, &settings))
         });
     }
     g.finish();
@@ -74,31 +92,30 @@ fn loads(c: &mut Criterion) {
     for k in [4, 256] {
         let text = sphere_grasp(k, "soft-finger");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
-        let map = GraspMap::new(&grasp);
-        let w = [0.0, 0.0, -9.81, 0.0, 0.0, 0.0];
+        let map = GraspMap::new(&grasp).unwrap();
+        let r = rank(&map, &settings);
+        let load = grasp::model::Load {
+            name: None,
+            wrench: vec![0.0, 0.0, -9.81, 0.0, 0.0, 0.0],
+            point: None,
+        };
         let limits = vec![None; k];
         g.bench_function(BenchmarkId::new("least_grip", k), |b| {
-            b.iter(|| grasp::loads::least_grip(&map, black_box(&w), &limits, &settings))
+            b.iter(|| grasp::loads::least_grip(&map, &r, black_box(&load), &limits, &settings))
         });
     }
     g.finish();
 }
 
 fn quality(c: &mut Criterion) {
-    use grasp::quality::{epsilon, Norm, QualityOptions, Sections};
+    use grasp::quality::{epsilon, Norm, Sections};
     let settings = Settings::default();
-    let options = QualityOptions {
-        tolerance: 1e-3,
-        max_steps: settings.epsilon_max_steps,
-        max_queries: settings.epsilon_max_queries,
-        friction_cone_edges: None,
-        linf: true,
-    };
+    let options = settings.epsilon.clone();
     let mut g = c.benchmark_group("epsilon");
     for k in [3, 4, 8, 16, 64] {
         let text = sphere_grasp(k, "point-with-friction");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
-        let map = GraspMap::new(&grasp);
+        let map = GraspMap::new(&grasp).unwrap();
         for (name, norm) in [("l1", Norm::L1), ("linf", Norm::LInf)] {
             g.bench_function(BenchmarkId::new(name, k), |b| {
                 b.iter(|| epsilon(black_box(&map), Sections::Exact, norm, &options))

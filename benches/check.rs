@@ -3,8 +3,8 @@
 //! Run: `cargo bench --bench check`; criterion reports files per second.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use grasp::check::{self, format, Summary};
-use rayon::prelude::*;
+use grasp::batch;
+use grasp::check::{self, CheckOptions, Format, Summary};
 
 const FILES: usize = 10_000;
 
@@ -31,26 +31,20 @@ fn write_files(dir: &std::path::Path) {
     }
 }
 
+/// The whole `grasp check` batch, as the binary runs it, into a sink.
 fn check_dir(dir: &str, pool: &rayon::ThreadPool) -> Summary {
-    let options = grasp::Options::default();
-    let (files, _) = check::collect(&[dir.to_string()]);
-    let mut fmt = format::by_name("brief").unwrap();
-    let mut sink = std::io::sink();
-    let mut summary = Summary::default();
-    for chunk in files.chunks(256) {
-        let results: Vec<check::FileResult> = pool.install(|| {
-            chunk
-                .par_iter()
-                .map(|p| check::check_file(p, &std::fs::read(p).unwrap(), &options))
-                .collect()
-        });
-        for r in &results {
-            summary.add(r);
-            fmt.file(r, &mut sink).unwrap();
-        }
-    }
-    fmt.finish(&summary, &mut sink).unwrap();
-    summary
+    let entries = batch::collect(&[dir]);
+    let options = CheckOptions::default();
+    check::run(
+        entries,
+        &options,
+        Format::Brief,
+        pool,
+        &mut std::io::sink(),
+        &mut std::io::sink(),
+        &mut |_| {},
+    )
+    .unwrap()
 }
 
 fn throughput(c: &mut Criterion) {

@@ -1,153 +1,249 @@
-//! Force closure (theory §4): rank, the margin program, and a certificate for every verdict.
+//! Force closure (theory §4): rank, the margin program, and a certificate for every verdict,
+//! each checked ([`crate::certificate`]) before it is given.
 
-use serde::Serialize;
-
-use crate::grasp_map::{unit, GraspMap, Rank};
+use crate::certificate;
+use crate::contact::{ConeBlock, RowRole};
+use crate::error::{Program as Which, SolverError};
+use crate::grasp_map::{GraspMap, Rank};
 use crate::settings::Settings;
-use crate::socp::{Outcome, Program};
+use crate::socp::{Attempt, Failure, Program, Solution, Status};
 
 /// Why a grasp is not force-closure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Reason {
+    /// G is not onto (rank < p).
     RankDeficient,
+    /// No internal force lies strictly inside the cones (s* < 0, or none exists at all).
     NoInternalForceInsideCones,
+    /// |s*| is within the tolerance band: on the boundary to working precision.
+    WithinTolerance,
 }
 
-/// The verdict with its certificate.
+/// The verdict with its certificate (file units).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Force-closure: G f = 0 with f strictly inside every cone, Σ normal forces = 1.
+    Closed { internal_force: Vec<f64> },
+    /// Not force-closure; `unresisted_wrench` is a unit wrench no contact forces balance,
+    /// given only when it passes its check.
+    Open {
+        reason: Reason,
+        unresisted_wrench: Option<Vec<f64>>,
+    },
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Closure {
-    pub force_closure: bool,
     /// s* of theory §4 (None where no internal force exists at all).
     pub margin: Option<f64>,
-    /// Certificate of closure: G f = 0 with f strictly inside every cone (file units).
-    pub internal_force: Option<Vec<f64>>,
-    /// Certificate of non-closure: a unit wrench (file units) no contact forces balance.
-    pub unresisted_wrench: Option<Vec<f64>>,
-    pub reason: Option<Reason>,
-}
-
-/// The margin program's result on its own.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Margin {
-    pub margin: Option<f64>,
-    /// The maximising internal force (unit-free variables).
-    pub force: Option<Vec<f64>>,
-    /// The wrench from the program's dual, normalised coordinates (see [`margin`]).
+    pub verdict: Verdict,
+    /// The direction the margin program's dual points to (file units, unit), checked or
+    /// not: quality's upper bound of ε when the verdict is open.
     pub dual_wrench: Option<Vec<f64>>,
 }
 
-/// Decide force closure from the rank and the margin program.
-///
-/// The verdict and certificates come from the margin program on the unit-free map G_u; the
-/// reported margin is theory §4's s* on G_n. The two programs differ only in how s enters
-/// a soft finger's torsion row (|τ| ≤ γ f_n − s, in the file's units, versus
-/// |τ/L| ≤ (γ/L) f_n − s), so they agree in sign, and in value when there is no soft finger
-/// or L = 1; otherwise the reported margin takes a second solve.
-pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closure, String> {
+impl Closure {
+    pub fn force_closure(&self) -> bool {
+        matches!(self.verdict, Verdict::Closed { .. })
+    }
+}
+
+/// What the margin program gave, in the programs' variables.
+struct Margin {
+    /// s* and the maximising internal force (torsion as τ/ℓ); None when infeasible.
+    optimum: Option<(f64, Vec<f64>)>,
+    /// The dual of the balance rows: a vector of G_c's rows.
+    dual: Vec<f64>,
+}
+
+/// Decide force closure from the rank and the margin program (theory §4).
+pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closure, SolverError> {
     let p = map.wrench_dim();
-    let m = match &rank.no_internal_force {
-        // Settled by linear algebra: the margin program would be infeasible.
-        Some(w) => Margin {
-            margin: None,
-            force: None,
-            dual_wrench: Some(w.clone()),
-        },
-        None => margin(map, settings, MarginForm::UnitFree)?,
-    };
-    let reported = if m.margin.is_some() && map.has_scaled_torsion() {
-        margin(map, settings, MarginForm::Theory)?.margin
-    } else {
-        m.margin
-    };
     let full_rank = rank.rank == p;
-    let inside = m.margin.is_some_and(|s| s > settings.margin_tolerance);
-    if full_rank && inside {
+    let snap = settings.certificate_snap;
+    let tol = settings.certificate_tolerance;
+    let to_file = |u: &[f64]| map.intrinsic_dual_to_file(u, snap);
+    let unresisted = |u: &[f64], deficient: bool| {
+        let w = to_file(u);
+        certificate::check_unresisted(map, &w, deficient, tol)
+            .is_ok()
+            .then_some(w)
+    };
+    let rank_deficient = || {
+        let w = unresisted(&rank.svd.left_null(), true);
+        Verdict::Open {
+            reason: Reason::RankDeficient,
+            unresisted_wrench: w,
+        }
+    };
+
+    // No internal force at all: N (1 on every normal column) is in G_c's row space, so
+    // G_c f = 0 forces Σ f_normal = 0; then G_cᵀ w = N, and w · G_c f = Σ f_normal ≥ 0.
+    let normals: Vec<f64> = {
+        let mut n = vec![0.0; map.columns()];
+        for i in 0..map.models.len() {
+            n[map.normal_column(i)] = 1.0;
+        }
+        n
+    };
+    let (residual, w) = rank.svd.row_space(&normals, rank.rank);
+    if residual <= settings.internal_force_tolerance {
+        let verdict = if full_rank {
+            Verdict::Open {
+                reason: Reason::NoInternalForceInsideCones,
+                unresisted_wrench: unresisted(&w, false),
+            }
+        } else {
+            rank_deficient()
+        };
         return Ok(Closure {
-            force_closure: true,
-            margin: reported,
-            internal_force: m.force.map(|f| map.to_file_units(&f)),
-            unresisted_wrench: None,
-            reason: None,
+            margin: None,
+            verdict,
+            dual_wrench: Some(to_file(&w)),
         });
     }
-    let (reason, wrench) = if !full_rank {
-        (Reason::RankDeficient, rank.left_null.clone())
-    } else {
-        // u = D w: w · G_u f = u · G f (f in file units), so the dual's wrench is D w.
-        let w = m.dual_wrench.expect("dual wrench when not closed");
-        let raw = map.normalise_wrench(&w);
-        (
-            Reason::NoInternalForceInsideCones,
-            Some(unit(raw.as_slice())),
-        )
+
+    let fail = |f: Failure| SolverError {
+        program: Which::Margin,
+        status: f.status,
+        iterations: f.iterations,
     };
-    Ok(Closure {
-        force_closure: false,
-        margin: reported,
-        internal_force: None,
-        unresisted_wrench: wrench,
-        reason: Some(reason),
+    let program = margin_program(map);
+    let mut attempt = Attempt::Fast;
+    loop {
+        let m = solve_margin(map, &program, settings, attempt).map_err(fail)?;
+        let dual_wrench = Some(to_file(&m.dual));
+        let margin = m.optimum.as_ref().map(|(s, _)| *s);
+        let verdict = match &m.optimum {
+            _ if !full_rank => rank_deficient(),
+            None => Verdict::Open {
+                reason: Reason::NoInternalForceInsideCones,
+                unresisted_wrench: unresisted(&m.dual, false),
+            },
+            Some((s, f)) if *s > settings.margin_tolerance => {
+                let f = internal_force(map, rank, f);
+                match certificate::check_internal_force(map, &f, tol) {
+                    Ok(()) => Verdict::Closed { internal_force: f },
+                    Err(_) if attempt == Attempt::Fast => {
+                        attempt = Attempt::Careful;
+                        continue;
+                    }
+                    Err(defect) => {
+                        return Err(SolverError {
+                            program: Which::Margin,
+                            status: format!("its internal force failed its check: {defect}"),
+                            iterations: 0,
+                        })
+                    }
+                }
+            }
+            Some((s, _)) => {
+                let reason = if *s < -settings.margin_tolerance {
+                    Reason::NoInternalForceInsideCones
+                } else {
+                    Reason::WithinTolerance
+                };
+                let w = unresisted(&m.dual, false);
+                if w.is_none()
+                    && reason == Reason::NoInternalForceInsideCones
+                    && attempt == Attempt::Fast
+                {
+                    attempt = Attempt::Careful;
+                    continue;
+                }
+                Verdict::Open {
+                    reason,
+                    unresisted_wrench: w,
+                }
+            }
+        };
+        return Ok(Closure {
+            margin,
+            verdict,
+            dual_wrench,
+        });
+    }
+}
+
+/// The maximising internal force in file units, with its balance residual removed: the
+/// least-norm correction onto G_c f = 0, then Σ f_normal = 1 again.
+fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64]) -> Vec<f64> {
+    let p = map.wrench_dim();
+    let r: Vec<f64> = (0..p)
+        .map(|row| (0..f.len()).map(|j| map.g_c[(row, j)] * f[j]).sum())
+        .collect();
+    let delta = rank.svd.least_norm(&r, rank.rank);
+    let mut f: Vec<f64> = f.iter().zip(&delta).map(|(x, d)| x - d).collect();
+    let total: f64 = (0..map.models.len()).map(|i| f[map.normal_column(i)]).sum();
+    if total > 0.0 {
+        f.iter_mut().for_each(|x| *x /= total);
+    }
+    map.intrinsic_force_to_file(&f)
+}
+
+fn solve_margin(
+    map: &GraspMap,
+    program: &Program,
+    settings: &Settings,
+    attempt: Attempt,
+) -> Result<Margin, Failure> {
+    let (p, m) = (map.wrench_dim(), map.columns());
+    let sol: Solution = match attempt {
+        Attempt::Fast => program.solve(&settings.solver)?,
+        Attempt::Careful => program.solve_with(&settings.solver, Attempt::Careful)?,
+    };
+    Ok(Margin {
+        optimum: (sol.status == Status::Solved).then(|| (sol.x[m], sol.x[..m].to_vec())),
+        dual: sol.z[..p].to_vec(),
     })
 }
 
-/// Which margin program: theory §4 as written, or its unit-free form (see [`closure`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MarginForm {
-    Theory,
-    UnitFree,
-}
-
-/// The margin program of theory §4, in the unit-free variables of G_u:
-/// maximise s subject to G_u f = 0, Σ f_normal = 1, and each cone constraint less s.
-/// In `Theory` form a torsion row reads |f_4| ≤ (γ/L) f_n − s/L, which is theory's
-/// |τ| ≤ γ f_n − s with τ = L f_4.
+/// The margin program of theory §4 in the programs' variables (forces, torsion as τ/ℓ):
+/// maximise s subject to G_c f = 0, Σ f_normal = 1, and each cone row less s. A torsion
+/// row reads (γ/ℓ) f_n ∓ τ/ℓ ≥ (L/ℓ) s, which is theory's |τ/L| ≤ (γ/L) f_n − s.
 ///
-/// Its dual gives the certificate of non-closure. With w the dual of the equality rows
-/// G_u f = 0 and λ = s* that of the normalisation, stationarity reads
-/// G_uᵀ w = Cᵀ y − s* N with y in the dual cones, so for s* ≤ 0, w · G_u f ≥ 0 on every cone.
-pub fn margin(map: &GraspMap, settings: &Settings, form: MarginForm) -> Result<Margin, String> {
-    let (p, m, s) = (map.wrench_dim(), map.columns(), map.columns());
-    let sol = margin_program(map, form).solve(settings);
-    match sol.outcome {
-        Outcome::Solved => Ok(Margin {
-            margin: Some(sol.x[s]),
-            force: Some(sol.x[..m].to_vec()),
-            dual_wrench: Some(sol.z[..p].to_vec()),
-        }),
-        Outcome::Infeasible => Ok(Margin {
-            margin: None,
-            force: None,
-            dual_wrench: Some(sol.z[..p].to_vec()),
-        }),
-        Outcome::Failed => Err(format!(
-            "the conic solver did not converge on the margin program ({} iterations)",
-            sol.iterations
-        )),
-    }
-}
-
-/// The margin program itself: variables (f, s), the first `wrench_dim` rows G_u f = 0.
-pub fn margin_program(map: &GraspMap, form: MarginForm) -> Program {
+/// Its dual gives the certificate of non-closure. With w the dual of the rows G_c f = 0
+/// and λ = s* that of the normalisation, stationarity reads G_cᵀ w = Cᵀ y − s* N with y
+/// in the dual cones, so for s* ≤ 0, w · G_c f ≥ 0 on every cone.
+pub fn margin_program(map: &GraspMap) -> Program {
     let p = map.wrench_dim();
     let m = map.columns();
     let s = m;
+    let torsion = map.length / map.spread;
     let mut prog = Program::new(m + 1);
     prog.set_cost(s, -1.0);
     for r in 0..p {
-        prog.equal((0..m).map(|j| (j, map.g_u[(r, j)])), 0.0);
+        prog.equal((0..m).map(|j| (j, map.g_c[(r, j)])), 0.0);
     }
     prog.equal(
-        map.cones
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (map.offsets[i] + c.normal_index(), 1.0)),
+        (0..map.models.len()).map(|i| (map.normal_column(i), 1.0)),
         1.0,
     );
-    let torsion_margin = match form {
-        MarginForm::Theory => 1.0 / map.length,
-        MarginForm::UnitFree => 1.0,
-    };
-    prog.friction_cones(&map.cones, &map.offsets, Some(s), torsion_margin);
+    for (i, model) in map.models_c().iter().enumerate() {
+        let off = map.offsets[i];
+        for block in model.cone() {
+            let row = |r: &crate::contact::ConeRow| {
+                let margin = match r.role {
+                    RowRole::Slack => Some(-1.0),
+                    RowRole::TorsionSlack => Some(-torsion),
+                    RowRole::Tail => None,
+                };
+                r.terms()
+                    .iter()
+                    .map(|&(k, v)| (off + k, v))
+                    .chain(margin.map(|c| (s, c)))
+                    .collect::<Vec<_>>()
+            };
+            match block {
+                ConeBlock::Nonneg(rows) => {
+                    for r in &rows {
+                        prog.nonneg(row(r), 0.0);
+                    }
+                }
+                ConeBlock::SecondOrder(rows) => prog.soc(rows.iter().map(row)),
+            }
+        }
+    }
     prog
 }

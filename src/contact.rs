@@ -2,8 +2,9 @@
 //! function and dual-cone test live here, and closure, quality and loads all use them.
 //!
 //! A contact's force vector `f` has one entry per basis column, in the order of the table.
-//! The solvers use unit-free variables ([`crate::grasp_map::GraspMap`]): there a soft
-//! finger's fourth entry is its torque about the normal divided by L, and `gamma` is γ/L.
+//! The same model type serves every scaling of the torsion variable: in the file's units
+//! `gamma` is γ (a length) and the torsion entry is τ; the programs and quality measure
+//! torsion as τ/ℓ or τ/L (theory §3), and use the model made by [`ContactModel::per_length`].
 
 use serde::Serialize;
 
@@ -47,15 +48,16 @@ impl Space {
         r >= self.dim()
     }
 
-    pub fn as_str(self) -> &'static str {
+    /// The contact-frame axis (0 = x, 1 = y, 2 = z) of the inward normal (theory §2).
+    pub fn normal_axis(self) -> usize {
         match self {
-            Space::Spatial => "spatial",
-            Space::Planar => "planar",
+            Space::Spatial => 2,
+            Space::Planar => 1,
         }
     }
 }
 
-/// The contact types of the file format.
+/// The contact types of the file format (`type = "…"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ContactType {
@@ -79,38 +81,180 @@ impl ContactType {
     pub fn as_str(self) -> &'static str {
         Self::NAMES[self as usize]
     }
+
+    pub fn uses_mu(self) -> bool {
+        self != ContactType::Frictionless
+    }
+
+    pub fn uses_gamma(self) -> bool {
+        self == ContactType::SoftFinger
+    }
 }
 
-/// One basis column of a contact, in the contact frame: a force along an axis or a torque
-/// about one (axis 0 = x, 1 = y, 2 = z).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Basis {
-    Force(usize),
-    Torque(usize),
-}
-
-/// A contact model with its coefficients: what closure, quality and loads need of it.
+/// A contact model with exactly its coefficients: only legal combinations exist (no soft
+/// finger in the plane, no μ on a frictionless contact). Built by [`ContactModel::new`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Cone {
-    pub kind: ContactType,
-    pub space: Space,
-    /// Coulomb friction (0 for frictionless).
-    pub mu: f64,
-    /// Torsional friction (0 unless soft finger); γ/L in unit-free variables.
-    pub gamma: f64,
+pub enum ContactModel {
+    /// A normal force only (spatial or planar).
+    Frictionless,
+    /// Planar Coulomb friction: |f_t| ≤ μ f_n.
+    PlanarFriction { mu: f64 },
+    /// Spatial Coulomb friction: ‖(f_x, f_y)‖ ≤ μ f_n.
+    PointFriction { mu: f64 },
+    /// Coulomb friction plus torsion about the normal: |τ| ≤ γ f_n.
+    SoftFinger { mu: f64, gamma: f64 },
 }
 
-impl Cone {
+/// Why a contact model cannot be built from a type and coefficients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ModelError {
+    #[error("soft fingers do not exist in the plane")]
+    SoftFingerInPlane,
+    #[error("this contact type needs mu")]
+    MissingMu,
+    #[error("this contact type needs gamma")]
+    MissingGamma,
+    #[error("mu has no meaning for this contact type")]
+    UnusedMu,
+    #[error("gamma has no meaning for this contact type")]
+    UnusedGamma,
+}
+
+/// One basis column of a contact, in its frame: a force along the normal, along a tangent
+/// (0 = the frame's x axis, 1 = its y axis), or a torque about the normal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Column {
+    Tangent(usize),
+    Normal,
+    Torsion,
+}
+
+/// What a row of a contact's cone measures, for programs that add a margin to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowRole {
+    /// A slack that the margin program asks to exceed s (a friction or normal-force row).
+    Slack,
+    /// A torsion slack: measured in the torsion variable's units.
+    TorsionSlack,
+    /// A member of a second-order cone's tail (‖tail‖ ≤ head).
+    Tail,
+}
+
+/// One row of a cone: Σ coefficient · f[index] over the contact's own entries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConeRow {
+    pub terms: [(usize, f64); 2],
+    pub len: usize,
+    pub role: RowRole,
+}
+
+impl ConeRow {
+    fn new(terms: &[(usize, f64)], role: RowRole) -> Self {
+        let mut t = [(0, 0.0); 2];
+        t[..terms.len()].copy_from_slice(terms);
+        ConeRow {
+            terms: t,
+            len: terms.len(),
+            role,
+        }
+    }
+
+    pub fn terms(&self) -> &[(usize, f64)] {
+        &self.terms[..self.len]
+    }
+}
+
+/// FC_i as conic blocks: each row ≥ 0, or (head, tail…) in a second-order cone.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConeBlock {
+    Nonneg(Vec<ConeRow>),
+    SecondOrder(Vec<ConeRow>),
+}
+
+impl ContactModel {
+    /// The one constructor: a file's type and coefficients in a given space.
+    pub fn new(
+        space: Space,
+        kind: ContactType,
+        mu: Option<f64>,
+        gamma: Option<f64>,
+    ) -> Result<Self, ModelError> {
+        use ContactType::*;
+        match (kind, mu, gamma) {
+            (SoftFinger, _, _) if space == Space::Planar => Err(ModelError::SoftFingerInPlane),
+            (Frictionless, Some(_), _) => Err(ModelError::UnusedMu),
+            (Frictionless | PointWithFriction, _, Some(_)) => Err(ModelError::UnusedGamma),
+            (Frictionless, None, None) => Ok(ContactModel::Frictionless),
+            (PointWithFriction | SoftFinger, None, _) => Err(ModelError::MissingMu),
+            (PointWithFriction, Some(mu), None) => Ok(match space {
+                Space::Spatial => ContactModel::PointFriction { mu },
+                Space::Planar => ContactModel::PlanarFriction { mu },
+            }),
+            (SoftFinger, Some(_), None) => Err(ModelError::MissingGamma),
+            (SoftFinger, Some(mu), Some(gamma)) => Ok(ContactModel::SoftFinger { mu, gamma }),
+        }
+    }
+
+    /// The file format's name of this model.
+    pub fn kind(&self) -> ContactType {
+        match self {
+            ContactModel::Frictionless => ContactType::Frictionless,
+            ContactModel::PlanarFriction { .. } | ContactModel::PointFriction { .. } => {
+                ContactType::PointWithFriction
+            }
+            ContactModel::SoftFinger { .. } => ContactType::SoftFinger,
+        }
+    }
+
+    pub fn mu(&self) -> Option<f64> {
+        match *self {
+            ContactModel::Frictionless => None,
+            ContactModel::PlanarFriction { mu }
+            | ContactModel::PointFriction { mu }
+            | ContactModel::SoftFinger { mu, .. } => Some(mu),
+        }
+    }
+
+    pub fn gamma(&self) -> Option<f64> {
+        match *self {
+            ContactModel::SoftFinger { gamma, .. } => Some(gamma),
+            _ => None,
+        }
+    }
+
+    /// The same model with its torsion variable measured as τ/`length` (so γ becomes
+    /// γ/`length`); models without torsion are unchanged.
+    pub fn per_length(self, length: f64) -> Self {
+        match self {
+            ContactModel::SoftFinger { mu, gamma } => ContactModel::SoftFinger {
+                mu,
+                gamma: gamma / length,
+            },
+            other => other,
+        }
+    }
+
+    /// The same model with every friction coefficient (μ and γ) multiplied by `scale`.
+    pub fn scaled_friction(self, scale: f64) -> Self {
+        match self {
+            ContactModel::Frictionless => ContactModel::Frictionless,
+            ContactModel::PlanarFriction { mu } => ContactModel::PlanarFriction { mu: mu * scale },
+            ContactModel::PointFriction { mu } => ContactModel::PointFriction { mu: mu * scale },
+            ContactModel::SoftFinger { mu, gamma } => ContactModel::SoftFinger {
+                mu: mu * scale,
+                gamma: gamma * scale,
+            },
+        }
+    }
+
     /// Basis columns B_ci in table order (theory §2).
-    pub fn basis(&self) -> &'static [Basis] {
-        use Basis::*;
-        match (self.space, self.kind) {
-            (Space::Spatial, ContactType::Frictionless) => &[Force(2)],
-            (Space::Spatial, ContactType::PointWithFriction) => &[Force(0), Force(1), Force(2)],
-            (Space::Spatial, ContactType::SoftFinger) => &[Force(0), Force(1), Force(2), Torque(2)],
-            (Space::Planar, ContactType::Frictionless) => &[Force(1)],
-            // Soft fingers are refused in the plane at validation; treat like point contacts.
-            (Space::Planar, _) => &[Force(0), Force(1)],
+    pub fn basis(&self) -> &'static [Column] {
+        use Column::*;
+        match self {
+            ContactModel::Frictionless => &[Normal],
+            ContactModel::PlanarFriction { .. } => &[Tangent(0), Normal],
+            ContactModel::PointFriction { .. } => &[Tangent(0), Tangent(1), Normal],
+            ContactModel::SoftFinger { .. } => &[Tangent(0), Tangent(1), Normal, Torsion],
         }
     }
 
@@ -123,27 +267,33 @@ impl Cone {
     /// Index, inside this contact's columns, of the normal force.
     #[inline]
     pub fn normal_index(&self) -> usize {
-        match (self.space, self.kind) {
-            (_, ContactType::Frictionless) => 0,
-            (Space::Spatial, _) => 2,
-            (Space::Planar, _) => 1,
+        match self {
+            ContactModel::Frictionless => 0,
+            ContactModel::PlanarFriction { .. } => 1,
+            ContactModel::PointFriction { .. } | ContactModel::SoftFinger { .. } => 2,
         }
     }
 
     /// Indices of the tangential force entries (0, 1 or 2 of them).
     #[inline]
     pub fn tangent_indices(&self) -> &'static [usize] {
-        match (self.space, self.kind) {
-            (_, ContactType::Frictionless) => &[],
-            (Space::Spatial, _) => &[0, 1],
-            (Space::Planar, _) => &[0],
+        match self {
+            ContactModel::Frictionless => &[],
+            ContactModel::PlanarFriction { .. } => &[0],
+            ContactModel::PointFriction { .. } | ContactModel::SoftFinger { .. } => &[0, 1],
         }
     }
 
     /// Index of the torsion entry of a soft finger.
     #[inline]
     pub fn torsion_index(&self) -> Option<usize> {
-        (self.kind == ContactType::SoftFinger && self.space == Space::Spatial).then_some(3)
+        matches!(self, ContactModel::SoftFinger { .. }).then_some(3)
+    }
+
+    /// (μ, γ) with zeros where the model has none, for the closed forms below.
+    #[inline]
+    fn coefficients(&self) -> (f64, f64) {
+        (self.mu().unwrap_or(0.0), self.gamma().unwrap_or(0.0))
     }
 
     /// Support function of the cone section S_i = {f ∈ FC_i : f_n ≤ 1} (theory §5):
@@ -151,27 +301,62 @@ impl Cone {
     #[inline]
     pub fn support(&self, a: &[f64], f: &mut [f64]) -> f64 {
         f.iter_mut().for_each(|v| *v = 0.0);
+        let (mu, gamma) = self.coefficients();
         let n = self.normal_index();
-        let mut value = a[n];
         let t = self.tangent_indices();
         let at = t.iter().map(|&i| a[i] * a[i]).sum::<f64>().sqrt();
-        value += self.mu * at;
+        let mut value = a[n] + mu * at;
         let torsion = self.torsion_index();
         if let Some(k) = torsion {
-            value += self.gamma * a[k].abs();
+            value += gamma * a[k].abs();
         }
         if value <= 0.0 {
             return 0.0;
         }
         f[n] = 1.0;
         if at > 0.0 {
-            let scale = self.mu / at;
+            let scale = mu / at;
             for &i in t {
                 f[i] = a[i] * scale;
             }
         }
         if let Some(k) = torsion {
-            f[k] = self.gamma * a[k].signum();
+            f[k] = gamma * a[k].signum();
+        }
+        value
+    }
+
+    /// [`ContactModel::support`] on the N-edge inscribed pyramid of the spatial friction
+    /// cone (edges μ(cos θ_k, sin θ_k, 1), θ_k = 2πk/N), the linearisation other tools
+    /// use. Planar and frictionless cones are polyhedral already; torsion stays separable.
+    pub fn pyramid_support(&self, edges: usize, a: &[f64], f: &mut [f64]) -> f64 {
+        let (mu, gamma) = match *self {
+            ContactModel::PointFriction { mu } => (mu, 0.0),
+            ContactModel::SoftFinger { mu, gamma } => (mu, gamma),
+            _ => return self.support(a, f),
+        };
+        let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
+        for k in 0..edges {
+            let (s, c) = (std::f64::consts::TAU * k as f64 / edges as f64).sin_cos();
+            let v = mu * (c * a[0] + s * a[1]);
+            if v > best.0 {
+                best = (v, mu * c, mu * s);
+            }
+        }
+        let torsion = self.torsion_index();
+        let mut value = a[2] + best.0;
+        if let Some(k) = torsion {
+            value += gamma * a[k].abs();
+        }
+        f.iter_mut().for_each(|x| *x = 0.0);
+        if value <= 0.0 {
+            return 0.0;
+        }
+        f[0] = best.1;
+        f[1] = best.2;
+        f[2] = 1.0;
+        if let Some(k) = torsion {
+            f[k] = gamma * a[k].signum();
         }
         value
     }
@@ -179,87 +364,62 @@ impl Cone {
     /// How far `a` is inside the dual cone FC_i*: a_n − μ‖a_t‖ − γ|a_4|. Non-negative
     /// means a · f ≥ 0 for every f ∈ FC_i (the test of theory §4's certificates).
     pub fn dual_slack(&self, a: &[f64]) -> f64 {
+        let (mu, gamma) = self.coefficients();
         let t = self.tangent_indices();
         let at = t.iter().map(|&i| a[i] * a[i]).sum::<f64>().sqrt();
-        let mut s = a[self.normal_index()] - self.mu * at;
+        let mut s = a[self.normal_index()] - mu * at;
         if let Some(k) = self.torsion_index() {
-            s -= self.gamma * a[k].abs();
+            s -= gamma * a[k].abs();
         }
         s
     }
 
-    /// How far `f` is inside FC_i: min(μ f_n − ‖f_t‖, γ f_n − |f_4|, f_n), the quantity the
-    /// margin program of theory §4 maximises (for frictionless contacts just f_n).
+    /// How far `f` is inside FC_i: min(μ f_n − ‖f_t‖, γ f_n − |f_4|), or f_n for a
+    /// frictionless contact; positive means strictly inside.
     pub fn primal_slack(&self, f: &[f64]) -> f64 {
+        let (mu, gamma) = self.coefficients();
         let fn_ = f[self.normal_index()];
         let t = self.tangent_indices();
         if t.is_empty() {
             return fn_;
         }
         let ft = t.iter().map(|&i| f[i] * f[i]).sum::<f64>().sqrt();
-        let mut s = self.mu * fn_ - ft;
+        let mut s = mu * fn_ - ft;
         if let Some(k) = self.torsion_index() {
-            s = s.min(self.gamma * fn_ - f[k].abs());
+            s = s.min(gamma * fn_ - f[k].abs());
         }
         s
     }
-}
 
-/// One linear expression over a contact's force entries, plus a multiple of the margin
-/// variable s of theory §4 (`margin` is its coefficient: −1 where the program asks the
-/// expression to exceed s, 0 in the plain cone).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Expr {
-    pub terms: Vec<(usize, f64)>,
-    pub margin: f64,
-    /// A soft finger's torsion row (theory §4 writes its margin in the file's units).
-    pub torsion: bool,
-}
-
-/// The cones that make up FC_i, as expressions in the contact's entries.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Block {
-    /// Each expression ≥ 0.
-    Nonneg(Vec<Expr>),
-    /// (t, x…) with ‖x‖ ≤ t.
-    Soc(Vec<Expr>),
-}
-
-impl Cone {
-    /// FC_i as conic blocks (theory §4's constraints: f ∈ FC_i when s = 0).
-    pub fn blocks(&self) -> Vec<Block> {
+    /// FC_i as conic blocks over the contact's own entries (f ∈ FC_i iff every block holds).
+    pub fn cone(&self) -> Vec<ConeBlock> {
+        use RowRole::*;
         let n = self.normal_index();
-        let e = |terms: Vec<(usize, f64)>, margin: f64| Expr {
-            terms,
-            margin,
-            torsion: false,
-        };
-        let torsion = |terms: Vec<(usize, f64)>| Expr {
-            terms,
-            margin: -1.0,
-            torsion: true,
-        };
-        match (self.space, self.kind) {
-            (_, ContactType::Frictionless) => vec![Block::Nonneg(vec![e(vec![(n, 1.0)], -1.0)])],
-            (Space::Planar, _) => vec![Block::Nonneg(vec![
-                e(vec![(n, self.mu), (0, -1.0)], -1.0),
-                e(vec![(n, self.mu), (0, 1.0)], -1.0),
-            ])],
-            (Space::Spatial, kind) => {
-                let mut blocks = vec![Block::Soc(vec![
-                    e(vec![(n, self.mu)], -1.0),
-                    e(vec![(0, 1.0)], 0.0),
-                    e(vec![(1, 1.0)], 0.0),
-                ])];
-                if kind == ContactType::SoftFinger {
-                    blocks.push(Block::Nonneg(vec![
-                        torsion(vec![(n, self.gamma), (3, -1.0)]),
-                        torsion(vec![(n, self.gamma), (3, 1.0)]),
-                    ]));
-                }
-                blocks
+        match *self {
+            ContactModel::Frictionless => {
+                vec![ConeBlock::Nonneg(vec![ConeRow::new(&[(n, 1.0)], Slack)])]
             }
+            ContactModel::PlanarFriction { mu } => vec![ConeBlock::Nonneg(vec![
+                ConeRow::new(&[(n, mu), (0, -1.0)], Slack),
+                ConeRow::new(&[(n, mu), (0, 1.0)], Slack),
+            ])],
+            ContactModel::PointFriction { mu } => vec![Self::friction_block(mu, n)],
+            ContactModel::SoftFinger { mu, gamma } => vec![
+                Self::friction_block(mu, n),
+                ConeBlock::Nonneg(vec![
+                    ConeRow::new(&[(n, gamma), (3, -1.0)], TorsionSlack),
+                    ConeRow::new(&[(n, gamma), (3, 1.0)], TorsionSlack),
+                ]),
+            ],
         }
+    }
+
+    fn friction_block(mu: f64, n: usize) -> ConeBlock {
+        ConeBlock::SecondOrder(vec![
+            ConeRow::new(&[(n, mu)], RowRole::Slack),
+            ConeRow::new(&[(0, 1.0)], RowRole::Tail),
+            ConeRow::new(&[(1, 1.0)], RowRole::Tail),
+        ])
     }
 }
 
@@ -267,13 +427,41 @@ impl Cone {
 mod tests {
     use super::*;
 
-    fn soft() -> Cone {
-        Cone {
-            kind: ContactType::SoftFinger,
-            space: Space::Spatial,
+    fn soft() -> ContactModel {
+        ContactModel::SoftFinger {
             mu: 0.5,
             gamma: 0.2,
         }
+    }
+
+    #[test]
+    fn only_legal_models_are_built() {
+        use ContactType::*;
+        let s = Space::Spatial;
+        assert_eq!(
+            ContactModel::new(Space::Planar, SoftFinger, Some(0.5), Some(0.1)),
+            Err(ModelError::SoftFingerInPlane)
+        );
+        assert_eq!(
+            ContactModel::new(s, Frictionless, Some(0.5), None),
+            Err(ModelError::UnusedMu)
+        );
+        assert_eq!(
+            ContactModel::new(s, PointWithFriction, Some(0.5), Some(0.1)),
+            Err(ModelError::UnusedGamma)
+        );
+        assert_eq!(
+            ContactModel::new(s, SoftFinger, Some(0.5), None),
+            Err(ModelError::MissingGamma)
+        );
+        assert_eq!(
+            ContactModel::new(Space::Planar, PointWithFriction, Some(0.3), None),
+            Ok(ContactModel::PlanarFriction { mu: 0.3 })
+        );
+        assert_eq!(
+            ContactModel::new(s, PointWithFriction, Some(0.3), None).map(|m| m.kind()),
+            Ok(PointWithFriction)
+        );
     }
 
     #[test]
@@ -304,13 +492,24 @@ mod tests {
         let c = soft();
         // on the boundary of the dual cone: a_n = μ‖a_t‖ + γ|a_4|
         assert!(c.dual_slack(&[3.0, 4.0, 2.7, 1.0]).abs() < 1e-12);
-        let planar = Cone {
-            kind: ContactType::PointWithFriction,
-            space: Space::Planar,
-            mu: 0.3,
-            gamma: 0.0,
-        };
+        let planar = ContactModel::PlanarFriction { mu: 0.3 };
         assert_eq!(planar.basis().len(), 2);
         assert!((planar.dual_slack(&[-1.0, 1.0]) - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn torsion_per_length_and_friction_scaling() {
+        let c = soft().per_length(0.5).scaled_friction(2.0);
+        assert_eq!(
+            c,
+            ContactModel::SoftFinger {
+                mu: 1.0,
+                gamma: 0.8
+            }
+        );
+        assert_eq!(
+            ContactModel::Frictionless.per_length(3.0),
+            ContactModel::Frictionless
+        );
     }
 }

@@ -1,6 +1,65 @@
-//! Input errors: what was wrong, at which key, and where in the file.
+//! Errors by kind: a file that cannot be read, a file that is not a valid grasp, and a conic
+//! solver that failed on a valid grasp. Only the second is the user's file's fault.
 
 use std::ops::Range;
+
+use serde::Serialize;
+
+/// Anything that stops one grasp from being analysed.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+}
+
+/// The `error.kind` of an error record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ErrorKind {
+    Read,
+    Input,
+    Solver,
+}
+
+impl ErrorKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorKind::Read => "read",
+            ErrorKind::Input => "input",
+            ErrorKind::Solver => "solver",
+        }
+    }
+}
+
+impl Error {
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            Error::Read(_) => ErrorKind::Read,
+            Error::Input(_) => ErrorKind::Input,
+            Error::Solver(_) => ErrorKind::Solver,
+        }
+    }
+
+    /// The input error, if that is what this is (its key path and location).
+    pub fn as_input(&self) -> Option<&InputError> {
+        match self {
+            Error::Input(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// A path that could not be read (missing, unreadable, a directory that cannot be listed).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot read: {source}")]
+pub struct ReadError {
+    #[from]
+    pub source: std::io::Error,
+}
 
 /// A grasp file that cannot be analysed. The message names the key path
 /// (`contact[2].mu`), what was wrong and what is allowed.
@@ -51,6 +110,34 @@ impl InputError {
     }
 }
 
+/// Which program a solver failed on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Program {
+    /// The margin program of theory §4.
+    Margin,
+    /// The least-grip program of theory §6 for `load[index]`.
+    Load { index: usize },
+}
+
+impl std::fmt::Display for Program {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Program::Margin => write!(f, "the margin program (theory §4)"),
+            Program::Load { index } => write!(f, "the load program of load[{index}] (theory §6)"),
+        }
+    }
+}
+
+/// The conic solver gave no usable answer on a valid grasp, after every fallback.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the conic solver failed on {program}: {status} after {iterations} iterations (fallback settings tried too); this is not a fault of the file, please report it")]
+pub struct SolverError {
+    pub program: Program,
+    /// clarabel's final status, or why its answer was rejected.
+    pub status: String,
+    pub iterations: u32,
+}
+
 /// 1-based (line, column) of byte offset `at` in `text`; column counts characters.
 pub fn line_column(text: &str, at: usize) -> (usize, usize) {
     let mut at = at.min(text.len());
@@ -75,5 +162,12 @@ mod tests {
         assert_eq!(line_column(text, 6), (2, 1));
         // 'é' is two bytes: the '=' after "bé " is the 4th character of line 2.
         assert_eq!(line_column(text, 10), (2, 4));
+    }
+
+    #[test]
+    fn kinds() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        assert_eq!(Error::from(ReadError::from(io)).kind(), ErrorKind::Read);
+        assert_eq!(Error::from(InputError::new("x")).kind(), ErrorKind::Input);
     }
 }

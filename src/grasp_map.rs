@@ -1,96 +1,175 @@
-//! The grasp map G (theory §2) and its rank on the length-normalised map (theory §3).
+//! The grasp map G (theory §2) in its three forms, and the rank of the intrinsic one
+//! (theory §3).
+//!
+//! - G, in the file's units, about the object origin: what the report prints and what
+//!   users check certificates against.
+//! - G_L, length-normalised about the object origin (torque rows / L, torsion as τ/L):
+//!   quality (theory §5) and the margin's torsion term.
+//! - G_c, intrinsic: about the contacts' centroid c̄ over their spread ℓ (torsion as τ/ℓ).
+//!   Rank, the top-level singular values and every program's balance constraint use it:
+//!   it is well conditioned whatever the unit or wherever the object origin is.
+//!
+//! The three differ by an invertible wrench transform and a scaling of torsion entries, so
+//! they share rank and internal forces. Force entries mean the same in all three.
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::contact::{Basis, Cone, Space};
+use crate::contact::{Column, ContactModel, Space};
+use crate::error::InputError;
 use crate::model::Grasp;
 use crate::settings::Settings;
+use crate::vector;
 
-/// G in the file's units; G_n = D G, its torque rows divided by L (theory §3); and G_u,
-/// the unit-free map the solvers use.
-///
-/// G_u differs from G_n only for soft fingers: their torsion variable is the contact torque
-/// divided by L (column × L) and their cone uses γ/L. Every force, cone and wrench in G_u
-/// is then free of the length unit, which keeps verdicts, certificates, loads and quality
-/// unit-independent and the conic programs well scaled. Without soft fingers G_u = G_n.
 #[derive(Debug, Clone)]
 pub struct GraspMap {
     pub space: Space,
-    /// p × m, in the file's units.
+    /// Each contact's model, coefficients in the file's units.
+    pub models: Vec<ContactModel>,
+    /// First column of each contact (and `offsets[k] = m`).
+    pub offsets: Vec<usize>,
+    /// p × m, file units.
     pub g: DMatrix<f64>,
-    /// p × m, length-normalised as theory §3 writes it (singular values, rank).
-    pub g_n: DMatrix<f64>,
-    /// p × m, unit-free (see above).
-    pub g_u: DMatrix<f64>,
+    /// p × m, length-normalised about the object origin (theory §3).
+    pub g_l: DMatrix<f64>,
+    /// p × m, intrinsic (theory §3).
+    pub g_c: DMatrix<f64>,
     /// L of theory §3.
     pub length: f64,
-    /// Each contact's cone in unit-free variables (soft fingers: γ/L).
-    pub cones: Vec<Cone>,
-    /// First column of each contact in G (and `offsets[k] = m`).
-    pub offsets: Vec<usize>,
+    /// ℓ of theory §3: max_i |p_i − c̄| (1 when all contacts coincide).
+    pub spread: f64,
+    /// c̄ of theory §3, the contacts' centroid (object frame).
+    pub centroid: Vector3<f64>,
+    /// |p_i| per contact: the lever arms of G's torque rows, for certificate checks.
+    pub levers: Vec<f64>,
 }
 
 impl GraspMap {
-    pub fn new(grasp: &Grasp) -> Self {
+    /// Build G, G_L and G_c. Fails only when a normalised entry would overflow (a
+    /// `characteristic_length` or spread absurdly small against the positions or γ).
+    pub fn new(grasp: &Grasp) -> Result<Self, InputError> {
         let space = grasp.space;
         let p = space.wrench_dim();
+        let k = grasp.contacts.len();
         let length = grasp.characteristic_length();
-        let cones: Vec<Cone> = grasp
-            .contacts
+        let positions: Vec<Vector3<f64>> = grasp.contacts.iter().map(|c| c.position()).collect();
+        // Divided first, so that the sum cannot overflow.
+        let centroid = positions
             .iter()
-            .map(|c| Cone {
-                kind: c.kind,
-                space,
-                mu: c.mu.unwrap_or(0.0),
-                gamma: c.gamma.unwrap_or(0.0) / length,
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(cones.len() + 1);
+            .fold(Vector3::zeros(), |acc, x| acc + x / k as f64);
+        let spread = positions
+            .iter()
+            .map(|x| vector::norm((x - centroid).as_slice()))
+            .fold(0.0_f64, f64::max);
+        let spread = if spread > 0.0 { spread } else { 1.0 };
+        let models: Vec<ContactModel> = grasp.contacts.iter().map(|c| c.model).collect();
+        let mut offsets = Vec::with_capacity(k + 1);
         let mut m = 0;
-        for cone in &cones {
+        for model in &models {
             offsets.push(m);
-            m += cone.columns();
+            m += model.columns();
         }
         offsets.push(m);
 
         let mut g = DMatrix::zeros(p, m);
-        let mut g_n = DMatrix::zeros(p, m);
-        let mut g_u = DMatrix::zeros(p, m);
+        let mut g_l = DMatrix::zeros(p, m);
+        let mut g_c = DMatrix::zeros(p, m);
         let rows = space.wrench_rows();
-        for (i, (contact, cone)) in grasp.contacts.iter().zip(&cones).enumerate() {
-            for (j, basis) in cone.basis().iter().enumerate() {
-                // Ad^T_{g_oc^-1} applied to a basis wrench (theory §1).
-                let (force, torque, torsion) = match *basis {
-                    Basis::Force(axis) => {
-                        let dir: Vector3<f64> = contact.rotation.column(axis).into();
-                        (dir, contact.position.cross(&dir), false)
+        for (i, contact) in grasp.contacts.iter().enumerate() {
+            let r = contact.pose.rotation.matrix();
+            let at = positions[i];
+            let about_centroid = (at - centroid) / spread;
+            for (j, column) in contact.model.basis().iter().enumerate() {
+                // Ad^T_{g_oc^-1} applied to a basis wrench (theory §1); a torsion column
+                // is (0, n) in G_L and G_c because their torsion variable is τ/L or τ/ℓ.
+                let axis = |a: usize| -> Vector3<f64> { r.column(a).into() };
+                let (force, torque, torque_l, torque_c) = match *column {
+                    Column::Tangent(a) => {
+                        let d = axis(a);
+                        (
+                            d,
+                            at.cross(&d),
+                            at.cross(&d) / length,
+                            about_centroid.cross(&d),
+                        )
                     }
-                    Basis::Torque(axis) => {
-                        (Vector3::zeros(), contact.rotation.column(axis).into(), true)
+                    Column::Normal => {
+                        let d = axis(space.normal_axis());
+                        (
+                            d,
+                            at.cross(&d),
+                            at.cross(&d) / length,
+                            about_centroid.cross(&d),
+                        )
+                    }
+                    Column::Torsion => {
+                        let n = axis(space.normal_axis());
+                        (Vector3::zeros(), n, n, n)
                     }
                 };
-                let full = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
                 let col = offsets[i] + j;
-                for (r, &fr) in rows.iter().enumerate() {
-                    g[(r, col)] = full[fr];
-                    g_n[(r, col)] = if space.is_torque_row(r) {
-                        full[fr] / length
-                    } else {
-                        full[fr]
+                for (row, &full) in rows.iter().enumerate() {
+                    let pick = |t: &Vector3<f64>| {
+                        if full < 3 {
+                            force[full]
+                        } else {
+                            t[full - 3]
+                        }
                     };
-                    g_u[(r, col)] = if torsion { full[fr] } else { g_n[(r, col)] };
+                    g[(row, col)] = pick(&torque);
+                    g_l[(row, col)] = pick(&torque_l);
+                    g_c[(row, col)] = pick(&torque_c);
+                }
+            }
+            let overflow = |what: &str, key: String| {
+                Err(InputError::at_key(
+                    &key,
+                    None,
+                    format!("{what}: the normalised grasp map would overflow"),
+                ))
+            };
+            let cols = offsets[i]..offsets[i + 1];
+            if !cols
+                .clone()
+                .all(|c| g_l.column(c).iter().all(|x| x.is_finite()))
+            {
+                return overflow(
+                    "is too small for contacts this far from the object origin",
+                    "object.characteristic_length".into(),
+                );
+            }
+            if !cols
+                .clone()
+                .all(|c| g_c.column(c).iter().all(|x| x.is_finite()))
+            {
+                return overflow(
+                    "is too far from the other contacts",
+                    format!("contact[{i}].position"),
+                );
+            }
+            if let Some(gamma) = contact.model.gamma() {
+                if !(gamma / length).is_finite() || !(gamma / spread).is_finite() {
+                    return overflow(
+                        "is too large for this grasp's size",
+                        format!("contact[{i}].gamma"),
+                    );
                 }
             }
         }
-        GraspMap {
+        Ok(GraspMap {
             space,
-            g,
-            g_n,
-            g_u,
-            length,
-            cones,
+            models,
             offsets,
-        }
+            g,
+            g_l,
+            g_c,
+            length,
+            spread,
+            centroid,
+            levers: positions
+                .iter()
+                .map(|x| vector::norm(x.as_slice()))
+                .collect(),
+        })
     }
 
     pub fn wrench_dim(&self) -> usize {
@@ -106,24 +185,72 @@ impl GraspMap {
         self.offsets[i]..self.offsets[i + 1]
     }
 
-    /// D w: torque rows divided by L. It takes a wrench in file units to normalised
-    /// coordinates, and a dual vector of G_n's rows (a certificate) to file units.
-    pub fn normalise_wrench(&self, w: &[f64]) -> DVector<f64> {
-        DVector::from_iterator(
-            w.len(),
-            w.iter().enumerate().map(|(r, &x)| {
-                if self.space.is_torque_row(r) {
-                    x / self.length
-                } else {
-                    x
-                }
-            }),
-        )
+    /// The models with torsion measured as τ/L (quality, theory §5).
+    pub fn models_l(&self) -> Vec<ContactModel> {
+        self.models
+            .iter()
+            .map(|m| m.per_length(self.length))
+            .collect()
     }
 
-    /// D⁻¹ u as a unit vector: a wrench direction in file units in normalised coordinates.
-    pub fn direction_in_normalised(&self, u: &[f64]) -> Vec<f64> {
-        let w: Vec<f64> = u
+    /// The models with torsion measured as τ/ℓ (the programs' variables).
+    pub fn models_c(&self) -> Vec<ContactModel> {
+        self.models
+            .iter()
+            .map(|m| m.per_length(self.spread))
+            .collect()
+    }
+
+    /// The column index of contact `i`'s normal force.
+    pub fn normal_column(&self, i: usize) -> usize {
+        self.offsets[i] + self.models[i].normal_index()
+    }
+
+    /// Force entries in the programs' variables (torsion τ/ℓ) in file units (torsion τ).
+    pub fn intrinsic_force_to_file(&self, f: &[f64]) -> Vec<f64> {
+        self.rescale_torsion(f, self.spread)
+    }
+
+    /// Force entries in file units in the programs' variables (torsion τ/ℓ).
+    pub fn file_force_to_intrinsic(&self, f: &[f64]) -> Vec<f64> {
+        self.rescale_torsion(f, 1.0 / self.spread)
+    }
+
+    fn rescale_torsion(&self, f: &[f64], factor: f64) -> Vec<f64> {
+        let mut out = f.to_vec();
+        for (i, model) in self.models.iter().enumerate() {
+            if let Some(k) = model.torsion_index() {
+                out[self.offsets[i] + k] *= factor;
+            }
+        }
+        out
+    }
+
+    /// An external wrench (file units, at the object origin) as G_c's right-hand side:
+    /// force unchanged, torque about c̄ over ℓ. A load with a known point of application
+    /// gets its torque about c̄ directly, without cancelling two large torques.
+    pub fn intrinsic_wrench(&self, w: &[f64], point: Option<&Vector3<f64>>) -> DVector<f64> {
+        let (force, torque) = self.split(w);
+        let about_centroid = match point {
+            Some(x) => (x - self.centroid).cross(&force),
+            None => torque - self.centroid.cross(&force),
+        };
+        self.join(&force, &(about_centroid / self.spread))
+    }
+
+    /// A dual vector u of G_c's rows (a certificate: u · G_c f) as the wrench w of G's rows
+    /// with w · G f = u · G_c f, made a unit vector (theory §4's certificates are unit).
+    pub fn intrinsic_dual_to_file(&self, u: &[f64], snap: f64) -> Vec<f64> {
+        let (uf, ut) = self.split(u);
+        let wt = ut / self.spread;
+        let wf = uf - wt.cross(&self.centroid);
+        vector::unit_snapped(self.join(&wf, &wt).as_slice(), snap)
+    }
+
+    /// A wrench direction of G's rows (file units) in G_L's coordinates, as a unit vector:
+    /// w · G f = u · G_L f_L with torque rows scaled by L.
+    pub fn file_dual_to_normalised(&self, w: &[f64]) -> Vec<f64> {
+        let scaled: Vec<f64> = w
             .iter()
             .enumerate()
             .map(|(r, &x)| {
@@ -134,116 +261,150 @@ impl GraspMap {
                 }
             })
             .collect();
-        unit(&w)
+        vector::try_unit(&scaled).unwrap_or(scaled)
     }
 
-    /// Whether G_u differs from G_n (soft fingers with L ≠ 1).
-    pub fn has_scaled_torsion(&self) -> bool {
-        self.length != 1.0 && self.cones.iter().any(|c| c.torsion_index().is_some())
-    }
-
-    /// A unit-free force vector (torsion entries = torque / L) in the file's units.
-    pub fn to_file_units(&self, f: &[f64]) -> Vec<f64> {
-        let mut out = f.to_vec();
-        for (i, cone) in self.cones.iter().enumerate() {
-            if let Some(k) = cone.torsion_index() {
-                out[self.offsets[i] + k] *= self.length;
-            }
+    /// A wrench of this space as spatial force and torque vectors.
+    fn split(&self, w: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
+        match self.space {
+            Space::Spatial => (
+                Vector3::new(w[0], w[1], w[2]),
+                Vector3::new(w[3], w[4], w[5]),
+            ),
+            Space::Planar => (Vector3::new(w[0], w[1], 0.0), Vector3::new(0.0, 0.0, w[2])),
         }
-        out
     }
 
-    /// Rows of G, for the report.
-    pub fn rows(&self) -> Vec<Vec<f64>> {
-        (0..self.g.nrows())
-            .map(|r| self.g.row(r).iter().copied().collect())
-            .collect()
+    fn join(&self, force: &Vector3<f64>, torque: &Vector3<f64>) -> DVector<f64> {
+        match self.space {
+            Space::Spatial => DVector::from_column_slice(&[
+                force.x, force.y, force.z, torque.x, torque.y, torque.z,
+            ]),
+            Space::Planar => DVector::from_column_slice(&[force.x, force.y, torque.z]),
+        }
     }
 }
 
-/// Rank, singular values and (when deficient) a left-null-space wrench of G_n.
+/// The SVD of G_c (theory §3), by faer: nalgebra's SVD can return wrong singular values when
+/// vectors are requested (dimforge/nalgebra#1172), which would corrupt ranks. A map with
+/// fewer columns than rows is padded with zero columns so that U is square and its trailing
+/// columns span the left null space.
+#[derive(Debug, Clone)]
+pub struct Svd {
+    /// p × p, columns in descending order of σ.
+    u: DMatrix<f64>,
+    /// p values, descending (zeros for padding).
+    s: Vec<f64>,
+    /// max(m, p) × p, columns in descending order of σ.
+    v: DMatrix<f64>,
+    /// m, the real number of columns.
+    m: usize,
+}
+
+/// Rank and singular values of G_c, and its SVD for the linear algebra of theory §4.
 #[derive(Debug, Clone)]
 pub struct Rank {
     pub rank: usize,
-    /// Singular values of G_n, descending; min(p, m) of them.
+    /// Singular values of G_c, descending; min(p, m) of them.
     pub singular_values: Vec<f64>,
-    /// A unit wrench w (file units) with Gᵀ w = 0, when rank < p.
-    pub left_null: Option<Vec<f64>>,
-    /// When no internal force exists at all (no f with G f = 0 and Σ f_normal = 1): a
-    /// normalised-coordinates wrench w with G_nᵀ w = N (N = 1 on every normal column), so
-    /// that w · G_n f = Σ f_normal ≥ 0 on the cones. `None` when internal forces exist.
-    pub no_internal_force: Option<Vec<f64>>,
+    pub svd: Svd,
 }
 
-/// SVD of G_n (theory §3), by faer: nalgebra's SVD can return wrong singular values when
-/// vectors are requested (dimforge/nalgebra#1172), which would corrupt ranks. A map with fewer
-/// columns than rows is padded with zero columns so that U is square and its trailing
-/// columns span the left null space.
-pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
-    let p = map.wrench_dim();
-    let m = map.columns();
-    let cols = m.max(p);
-    let a = faer::Mat::<f64>::from_fn(p, cols, |r, c| if c < m { map.g_n[(r, c)] } else { 0.0 });
-    let Ok(svd) = a.thin_svd() else {
+impl Svd {
+    pub fn of(a: &DMatrix<f64>) -> Option<Svd> {
+        let (p, m) = a.shape();
+        let cols = m.max(p);
+        let mat = faer::Mat::<f64>::from_fn(p, cols, |r, c| if c < m { a[(r, c)] } else { 0.0 });
         // faer reports non-convergence only for non-finite input, which validation excludes.
-        return Rank {
-            rank: 0,
-            singular_values: vec![f64::NAN; m.min(p)],
-            left_null: None,
-            no_internal_force: None,
-        };
-    };
-    let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
-    let mut order: Vec<usize> = (0..p).collect();
-    order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
-    let sv: Vec<f64> = order.iter().map(|&i| s[i]).collect();
-    let smax = sv.first().copied().unwrap_or(0.0);
-    let rank = sv
-        .iter()
-        .filter(|&&x| x > settings.rank_tolerance * smax && x > 0.0)
-        .count();
-    // G_nᵀ w = Gᵀ (D w): the wrench in file units is D w.
-    let to_raw = |w: Vec<f64>| unit(map.normalise_wrench(&w).as_slice());
-    // The left singular vector of the smallest singular value.
-    let left_null = (rank < p).then(|| to_raw((0..p).map(|r| u[(r, order[p - 1])]).collect()));
-    let no_internal_force = {
-        // Is N (1 on every normal column) in the row space of G_n? Then G_n f = 0 forces
-        // Σ f_normal = 0, and w = Σ_j u_j (v_j · N) / σ_j has G_nᵀ w = N.
-        let mut normal = DVector::zeros(cols);
-        for (i, c) in map.cones.iter().enumerate() {
-            normal[map.offsets[i] + c.normal_index()] = 1.0;
-        }
-        let mut residual = normal.clone();
+        let svd = mat.thin_svd().ok()?;
+        let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
+        let mut order: Vec<usize> = (0..p).collect();
+        order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
+        Some(Svd {
+            u: DMatrix::from_fn(p, p, |r, j| u[(r, order[j])]),
+            s: order.iter().map(|&j| s[j]).collect(),
+            v: DMatrix::from_fn(cols, p, |r, j| v[(r, order[j])]),
+            m,
+        })
+    }
+
+    /// Singular values σ_j > `tol` · σ_max.
+    pub fn rank(&self, tol: f64) -> usize {
+        let smax = self.s.first().copied().unwrap_or(0.0);
+        self.s
+            .iter()
+            .filter(|&&x| x > tol * smax && x > 0.0)
+            .count()
+    }
+
+    /// A unit vector w with G_cᵀ w ≈ 0: the left singular vector of the least σ.
+    pub fn left_null(&self) -> Vec<f64> {
+        let p = self.u.nrows();
+        self.u.column(p - 1).iter().copied().collect()
+    }
+
+    /// Is `x` (one entry per column) in the row space of the matrix, using its `rank`
+    /// largest singular values? Returns the relative residual |x − V Vᵀ x| / |x| and w with
+    /// Aᵀ w = V Vᵀ x (exactly Aᵀ w = x when the residual is zero).
+    pub fn row_space(&self, x: &[f64], rank: usize) -> (f64, Vec<f64>) {
+        let p = self.u.nrows();
+        let mut residual: Vec<f64> = x.to_vec();
+        residual.resize(self.v.nrows(), 0.0);
         let mut w = vec![0.0; p];
-        for &j in order.iter().take(rank) {
-            let c: f64 = (0..cols).map(|k| v[(k, j)] * normal[k]).sum();
-            for k in 0..cols {
-                residual[k] -= v[(k, j)] * c;
+        for j in 0..rank {
+            let c: f64 = (0..self.m).map(|k| self.v[(k, j)] * x[k]).sum();
+            for (k, r) in residual.iter_mut().enumerate() {
+                *r -= self.v[(k, j)] * c;
             }
             for (r, wr) in w.iter_mut().enumerate() {
-                *wr += u[(r, j)] * c / s[j];
+                *wr += self.u[(r, j)] * c / self.s[j];
             }
         }
-        (residual.norm() <= 1e-9 * normal.norm()).then_some(w)
-    };
-    Rank {
-        rank,
-        singular_values: sv.into_iter().take(m.min(p)).collect(),
-        left_null,
-        no_internal_force,
+        let scale = vector::norm(x);
+        let rel = if scale > 0.0 {
+            vector::norm(&residual) / scale
+        } else {
+            0.0
+        };
+        (rel, w)
+    }
+
+    /// The least-norm δ with A δ = r (on the `rank` largest singular values): subtracting it
+    /// from a solution x of A x ≈ b with residual r = A x − b brings the residual to rounding.
+    pub fn least_norm(&self, r: &[f64], rank: usize) -> Vec<f64> {
+        let mut delta = vec![0.0; self.m];
+        for j in 0..rank {
+            let c: f64 = (0..r.len()).map(|k| self.u[(k, j)] * r[k]).sum::<f64>() / self.s[j];
+            for (k, d) in delta.iter_mut().enumerate() {
+                *d += self.v[(k, j)] * c;
+            }
+        }
+        delta
     }
 }
 
-/// `v / |v|` (zero stays zero), with entries below 1e-14 (rounding noise of an exact zero)
-/// set to 0 so that certificates read cleanly.
-pub fn unit(v: &[f64]) -> Vec<f64> {
-    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    if n > 0.0 {
-        v.iter()
-            .map(|x| x / n)
-            .map(|x| if x.abs() < 1e-14 { 0.0 } else { x })
-            .collect()
-    } else {
-        v.to_vec()
+/// Rank and singular values of G_c (theory §3).
+pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
+    let p = map.wrench_dim();
+    let m = map.columns();
+    let svd = Svd::of(&map.g_c).unwrap_or_else(|| Svd {
+        u: DMatrix::identity(p, p),
+        s: vec![0.0; p],
+        v: DMatrix::zeros(m.max(p), p),
+        m,
+    });
+    Rank {
+        rank: svd.rank(settings.rank_tolerance),
+        singular_values: svd.s.iter().take(m.min(p)).copied().collect(),
+        svd,
+    }
+}
+
+/// Singular values of G_L, descending, min(p, m) of them (theory §5's measures).
+pub fn singular_values_l(map: &GraspMap) -> Vec<f64> {
+    let (p, m) = map.g_l.shape();
+    match Svd::of(&map.g_l) {
+        Some(svd) => svd.s.into_iter().take(m.min(p)).collect(),
+        None => vec![0.0; m.min(p)],
     }
 }

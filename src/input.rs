@@ -6,11 +6,11 @@
 
 use std::ops::Range;
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Vector3};
 use toml::de::{DeTable, DeValue};
 use toml::Spanned;
 
-use crate::contact::{ContactType, Space};
+use crate::contact::{ContactModel, ContactType, Space};
 use crate::error::InputError;
 use crate::frames;
 use crate::model::{Contact, Expect, Grasp, Load};
@@ -119,17 +119,16 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
     };
     let ctx = Ctx { space, settings };
 
-    let mut object_rotation = Matrix3::identity();
-    let mut object_position = Vector3::zeros();
+    let mut object_pose = IsometryMatrix3::identity();
     let mut characteristic_length = None;
     if let Some(v) = root.get("object") {
         let obj = table(v, "object")?;
         obj.check_keys(OBJECT_KEYS)?;
         if let Some(p) = obj.get("position") {
-            object_position = ctx.point(p, &obj.key("position"))?;
+            object_pose.translation = Translation3::from(ctx.point(p, &obj.key("position"))?);
         }
         if let Some(r) = ctx.orientation(&obj, false)? {
-            object_rotation = r;
+            object_pose.rotation = r;
         }
         if let Some(l) = obj.get("characteristic_length") {
             characteristic_length = Some(positive(l, &obj.key("characteristic_length"))?);
@@ -158,18 +157,29 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
     }
     let mut contacts = Vec::with_capacity(contact_tables.len());
     for t in &contact_tables {
-        contacts.push(ctx.contact(t, defaults.as_ref(), &object_rotation, &object_position)?);
+        contacts.push(ctx.contact(t, defaults.as_ref(), &object_pose)?);
     }
 
     let mut loads = Vec::new();
     if let Some(v) = root.get("load") {
         for t in array_of_tables(v, "load")? {
-            loads.push(ctx.load(&t, &object_rotation)?);
+            loads.push(ctx.load(&t, &object_pose.rotation)?);
         }
     }
 
     let expect = match root.get("expect") {
-        Some(v) => expectations(&table(v, "expect")?, text)?,
+        Some(v) => {
+            let t = table(v, "expect")?;
+            let e = expectations(&t, text)?;
+            if let (Some(_), true) = (e.holds, loads.is_empty()) {
+                return Err(InputError::at_key(
+                    &t.key("holds"),
+                    t.get("holds").map(|v| v.span()),
+                    "needs at least one [[load]] to hold",
+                ));
+            }
+            e
+        }
         None => Expect::default(),
     };
 
@@ -177,8 +187,7 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
         name,
         space,
         characteristic_length,
-        object_rotation,
-        object_position,
+        object_pose,
         contacts,
         loads,
         expect,
@@ -196,8 +205,7 @@ impl Ctx<'_> {
         &self,
         t: &Table,
         defaults: Option<&Table>,
-        object_rotation: &Matrix3<f64>,
-        object_position: &Vector3<f64>,
+        object_pose: &IsometryMatrix3<f64>,
     ) -> Result<Contact> {
         t.check_keys(CONTACT_KEYS)?;
         let name = t
@@ -236,18 +244,21 @@ impl Ctx<'_> {
                 }
             },
         };
-        let (position, rotation) = if world {
-            // p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc
-            (
-                object_rotation.transpose() * (position - object_position),
-                object_rotation.transpose() * rotation,
-            )
-        } else {
-            (position, rotation)
-        };
+        let mut pose = IsometryMatrix3::from_parts(Translation3::from(position), rotation);
+        if world {
+            // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc
+            pose = object_pose.inverse() * pose;
+            if !pose.translation.vector.iter().all(|x| x.is_finite()) {
+                return Err(InputError::at_key(
+                    &t.key("position"),
+                    t.get("position").map(|v| v.span()),
+                    "is too far from object.position: their difference overflows",
+                ));
+            }
+        }
 
         let lookup = |key: &str| lookup(t, defaults, key);
-        let kind = match lookup("type") {
+        let (kind, kind_key) = match lookup("type") {
             None => {
                 return Err(t.missing(
                     "type",
@@ -276,26 +287,42 @@ impl Ctx<'_> {
                          (planar grasps allow \"frictionless\" or \"point-with-friction\")",
                     ));
                 }
-                kind
+                (kind, (key, v.span()))
             }
         };
-        let mu = coefficient(t, defaults, "mu", kind != ContactType::Frictionless, kind)?;
-        let gamma = coefficient(t, defaults, "gamma", kind == ContactType::SoftFinger, kind)?;
+        let mu = coefficient(t, defaults, "mu", kind.uses_mu(), kind)?;
+        if let Some((key, v, mu)) = &mu {
+            if *mu > self.settings.max_mu {
+                return Err(InputError::at_key(
+                    key,
+                    Some(v.span()),
+                    format!(
+                        "must be at most {:e} (larger friction coefficients are not supported), got {mu:e}",
+                        self.settings.max_mu
+                    ),
+                ));
+            }
+        }
+        let gamma = coefficient(t, defaults, "gamma", kind.uses_gamma(), kind)?;
         let max_normal_force = lookup("max_normal_force")
             .map(|(key, v)| positive(v, &key))
             .transpose()?;
+        let model = ContactModel::new(
+            self.space,
+            kind,
+            mu.map(|(_, _, x)| x),
+            gamma.map(|(_, _, x)| x),
+        )
+        .map_err(|why| InputError::at_key(&kind_key.0, Some(kind_key.1), why))?;
         Ok(Contact {
             name,
-            kind,
-            position,
-            rotation,
-            mu,
-            gamma,
+            model,
+            pose,
             max_normal_force,
         })
     }
 
-    fn load(&self, t: &Table, object_rotation: &Matrix3<f64>) -> Result<Load> {
+    fn load(&self, t: &Table, object_rotation: &Rotation3<f64>) -> Result<Load> {
         t.check_keys(LOAD_KEYS)?;
         let name = t
             .get("name")
@@ -319,7 +346,11 @@ impl Ctx<'_> {
                     }
                 }
                 let wrench = vector(w, &t.key("wrench"), p)?;
-                Ok(Load { name, wrench })
+                Ok(Load {
+                    name,
+                    wrench,
+                    point: None,
+                })
             }
             (None, Some(m)) => {
                 let mass = number(m, &t.key("mass"))?;
@@ -343,8 +374,23 @@ impl Ctx<'_> {
                     None => Vector3::zeros(),
                 };
                 // Gravity is given in the world frame; the wrench is wanted in the object frame.
-                let force = object_rotation.transpose() * (g * mass);
+                let force = object_rotation.inverse() * (g * mass);
+                if !force.iter().all(|x| x.is_finite()) {
+                    return Err(InputError::at_key(
+                        &t.key("mass"),
+                        Some(m.span()),
+                        format!("{mass:e} times gravity overflows: the weight must be finite"),
+                    ));
+                }
                 let torque = c.cross(&force);
+                if !torque.iter().all(|x| x.is_finite()) {
+                    let key = t.key("center_of_mass");
+                    return Err(InputError::at_key(
+                        &key,
+                        t.get("center_of_mass").map(|v| v.span()),
+                        "is so far out that the weight's torque overflows",
+                    ));
+                }
                 let full = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
                 // (+ 0.0 turns the −0.0 of a cross product into 0.0 for the report)
                 let wrench = self
@@ -353,7 +399,11 @@ impl Ctx<'_> {
                     .iter()
                     .map(|&r| full[r] + 0.0)
                     .collect();
-                Ok(Load { name, wrench })
+                Ok(Load {
+                    name,
+                    wrench,
+                    point: Some(c),
+                })
             }
             (None, None) => Err(t.missing(
                 "wrench",
@@ -371,7 +421,7 @@ impl Ctx<'_> {
 
     /// The orientation keys of a table: at most one of them. For contacts (`contact`) a
     /// `normal` is allowed too.
-    fn orientation(&self, t: &Table, contact: bool) -> Result<Option<Matrix3<f64>>> {
+    fn orientation(&self, t: &Table, contact: bool) -> Result<Option<Rotation3<f64>>> {
         let (allowed, refused): (&[&str], &[&str]) = match (self.space, contact) {
             (Space::Spatial, true) => (&["normal", "rotation", "quaternion"], &["angle"]),
             (Space::Spatial, false) => (&["rotation", "quaternion"], &["angle"]),
@@ -449,13 +499,14 @@ impl Ctx<'_> {
 
 /// `mu` or `gamma`: required (> 0) where the contact type uses it; on the contact itself
 /// it is refused where the type does not (a default that does not apply is ignored).
-fn coefficient(
-    t: &Table,
-    defaults: Option<&Table>,
+/// Returns the value with its key path and value, for range errors.
+fn coefficient<'a, 'i>(
+    t: &Table<'a, 'i>,
+    defaults: Option<&Table<'a, 'i>>,
     key: &str,
     needed: bool,
     kind: ContactType,
-) -> Result<Option<f64>> {
+) -> Result<Option<(String, &'a Val<'i>, f64)>> {
     if !needed {
         if let Some(v) = t.get(key) {
             return Err(InputError::at_key(
@@ -470,7 +521,10 @@ fn coefficient(
         return Ok(None);
     }
     match lookup(t, defaults, key) {
-        Some((path, v)) => Ok(Some(positive(v, &path)?)),
+        Some((path, v)) => {
+            let x = positive(v, &path)?;
+            Ok(Some((path, v, x)))
+        }
         None => {
             let what = if key == "mu" {
                 "Coulomb friction coefficient > 0"

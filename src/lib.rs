@@ -1,10 +1,20 @@
 //! `grasp`: grasp maps, exact-cone force closure, grasp quality and load holding.
 //!
-//! Data flows one way: [`input`] parses and validates a TOML grasp file into a typed
-//! [`model::Grasp`]; [`grasp_map`] builds G; [`closure`], [`quality`] and [`loads`] analyse
-//! it; [`report`] turns the results into the JSON record. The mathematics is fixed in the
-//! project's theory page (README, "Theory"), whose section numbers the modules cite.
+//! One pipeline, used by `grasp analyze`, `grasp check` and the benchmarks alike:
+//!
+//! 1. [`load`]: bytes → a validated [`Grasp`] ([`input`] parses and checks every key,
+//!    including the `[expect]` rules; [`model`] is the typed result).
+//! 2. [`analyze`]: [`Grasp`] → [`Analysis`]: the grasp map G, G_L and G_c ([`grasp_map`]),
+//!    force closure with a checked certificate ([`closure`], [`certificate`]), loads
+//!    ([`loads`]) and, when asked, quality ([`quality`]).
+//! 3. [`report`]: the JSON records, borrowed from the grasp and its analysis.
+//!
+//! [`batch`] runs the pipeline over many inputs in parallel, in input order, and
+//! [`check`] compares analyses with the files' expectations. Errors are typed by kind
+//! ([`Error`]). The mathematics is `docs/theory.md`, whose section numbers the modules cite.
 
+pub mod batch;
+pub mod certificate;
 pub mod check;
 pub mod closure;
 pub mod contact;
@@ -20,92 +30,71 @@ pub mod report;
 pub mod settings;
 pub mod socp;
 pub mod sphere;
+pub mod text;
+pub mod vector;
 
-pub use error::InputError;
+pub use error::{Error, InputError};
 pub use model::Grasp;
-pub use report::{Record, Report};
-pub use settings::Settings;
+pub use settings::{Options, QualityRequest, Settings};
 
-/// What an analysis computes beyond the grasp map and closure.
-#[derive(Debug, Clone, Default)]
-pub struct Options {
-    pub settings: Settings,
-    /// Compute the `quality` object (theory §5).
-    pub quality: bool,
-    /// Also compute quality on N-edge inscribed pyramids, for comparison.
-    pub friction_cone_edges: Option<usize>,
-    /// Leave `quality.epsilon_linf` out: `grasp check` needs only ε_L1 for `min_epsilon`,
-    /// and its non-JSON reports never show ε_L∞, which costs several times more.
-    pub skip_epsilon_linf: bool,
-}
-
-/// A file's record together with its expectations (for `grasp check`).
+/// Everything computed about one grasp.
 #[derive(Debug, Clone)]
-pub struct Analyzed {
-    pub record: Record,
-    pub expect: Option<model::Expect>,
+pub struct Analysis {
+    pub map: grasp_map::GraspMap,
+    pub rank: grasp_map::Rank,
+    pub closure: closure::Closure,
+    /// One per `[[load]]`, in order.
+    pub loads: Vec<loads::Hold>,
+    pub quality: Option<quality::Quality>,
 }
 
-/// Analyse one grasp file given as bytes; `source` is its path as given (`-` for stdin).
-/// Never panics on bad input: every problem becomes an error record.
-pub fn analyze_bytes(source: &str, bytes: &[u8], options: &Options) -> Analyzed {
-    let error = |e: InputError| Analyzed {
-        record: Record::Error(report::ErrorRecord::new(source, &e)),
-        expect: None,
-    };
-    let text = match std::str::from_utf8(bytes) {
-        Ok(t) => t,
-        Err(e) => {
-            let mut err = InputError::new(format!(
-                "is not UTF-8 text (a binary file?): invalid byte at offset {}",
-                e.valid_up_to()
-            ));
-            err.span = Some(e.valid_up_to()..e.valid_up_to());
-            let valid = std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or("");
-            return error(err.locate(valid));
-        }
-    };
-    let grasp = match input::parse_grasp(text, &options.settings) {
-        Ok(g) => g,
-        Err(e) => return error(e),
-    };
-    match analyze(source, &grasp, options) {
-        Ok(report) => Analyzed {
-            record: Record::Report(Box::new(report)),
-            expect: Some(grasp.expect),
-        },
-        Err(message) => error(InputError::new(format!("analysis failed: {message}"))),
-    }
+/// Decode and validate one grasp file. Never panics on bad input.
+pub fn load(bytes: &[u8], settings: &Settings) -> Result<Grasp, Error> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        let at = e.valid_up_to();
+        let mut err = InputError::new(format!(
+            "is not UTF-8 text (a binary file?): invalid byte at offset {at}"
+        ));
+        err.span = Some(at..at);
+        let valid = std::str::from_utf8(&bytes[..at]).unwrap_or("");
+        err.locate(valid)
+    })?;
+    Ok(input::parse_grasp(text, settings)?)
 }
 
 /// Analyse a validated grasp.
-pub fn analyze(source: &str, grasp: &Grasp, options: &Options) -> Result<Report, String> {
+pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
     let settings = &options.settings;
-    let map = grasp_map::GraspMap::new(grasp);
+    let map = grasp_map::GraspMap::new(grasp)?;
     let rank = grasp_map::rank(&map, settings);
     let closure = closure::closure(&map, &rank, settings)?;
-    let loads = loads::loads(grasp, &map, settings)?;
-    let quality = options.quality.then(|| {
-        // The unresisted wrench, in normalised coordinates, is where W is thinnest.
-        let weak = closure
-            .unresisted_wrench
-            .as_ref()
-            .map(|u| map.direction_in_normalised(u));
+    let loads = loads::loads(grasp, &map, &rank, settings)?;
+    let quality = options.quality.as_ref().map(|request| {
+        // Where W is thinnest when the grasp is open: the unresisted wrench, else the
+        // margin program's (unchecked) dual direction, in normalised coordinates.
+        let weak = match &closure.verdict {
+            closure::Verdict::Open {
+                unresisted_wrench, ..
+            } => unresisted_wrench
+                .as_ref()
+                .or(closure.dual_wrench.as_ref())
+                .map(|w| map.file_dual_to_normalised(w)),
+            closure::Verdict::Closed { .. } => None,
+        };
         quality::quality(
             &map,
-            &rank.singular_values,
-            closure.force_closure,
-            weak,
-            &quality::QualityOptions {
-                tolerance: settings.epsilon_tolerance,
-                max_steps: settings.epsilon_max_steps,
-                max_queries: settings.epsilon_max_queries,
-                friction_cone_edges: options.friction_cone_edges,
-                linf: !options.skip_epsilon_linf,
-            },
+            &grasp_map::singular_values_l(&map),
+            closure.force_closure(),
+            weak.as_deref(),
+            request,
+            &settings.epsilon,
         )
     });
-    Ok(report::report(
-        source, grasp, &map, &rank, &closure, loads, quality,
-    ))
+    Ok(Analysis {
+        map,
+        rank,
+        closure,
+        loads,
+        quality,
+    })
 }

@@ -1,15 +1,22 @@
 //! Holding a load (theory §6): the least peak normal force that balances an external
 //! wrench inside the friction cones and the contacts' force limits.
+//!
+//! The program is homogeneous in the load, so it is solved for the unit load (limits
+//! scaled alike) and the answer scaled back: a load of 1e-12 N and one of 1e12 N get the
+//! same relative accuracy. Balancing forces are checked ([`crate::certificate`]) before
+//! they are given.
 
-use serde::Serialize;
-
-use crate::grasp_map::GraspMap;
+use crate::certificate;
+use crate::contact::ConeBlock;
+use crate::error::{Program as Which, SolverError};
+use crate::grasp_map::{GraspMap, Rank};
 use crate::model::{Grasp, Load};
 use crate::settings::Settings;
-use crate::socp::{Outcome, Program};
+use crate::socp::{Attempt, Failure, Program, Status};
+use crate::vector;
 
 /// Why a load is not held.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LoadReason {
     /// No contact forces inside the friction cones balance it, however hard the grip.
@@ -18,108 +25,175 @@ pub enum LoadReason {
     ExceedsForceLimits,
 }
 
-/// One entry of the report's `loads`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct LoadResult {
-    pub name: Option<String>,
-    /// The resolved external wrench on the object (object frame, at its origin).
-    pub wrench: Vec<f64>,
-    pub holds: bool,
-    /// The least possible largest normal force (null when not held).
-    pub peak_normal_force: Option<f64>,
-    /// A balancing force vector attaining it, laid out like the columns of G (file units).
-    pub contact_forces: Option<Vec<f64>>,
-    pub reason: Option<LoadReason>,
-    /// When the limits alone are what fails: the peak normal force needed without them.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub peak_without_limits: Option<f64>,
+/// What became of one load.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Hold {
+    /// Held: the least possible peak normal force, and contact forces attaining it
+    /// (laid out like the columns of G, file units).
+    Held {
+        peak: f64,
+        contact_forces: Vec<f64>,
+    },
+    NotBalanceable,
+    /// Held only above some limit: the peak it needs without limits.
+    ExceedsLimits {
+        peak_without_limits: f64,
+    },
 }
 
-/// Solve every load of the grasp.
+impl Hold {
+    pub fn holds(&self) -> bool {
+        matches!(self, Hold::Held { .. })
+    }
+
+    pub fn reason(&self) -> Option<LoadReason> {
+        match self {
+            Hold::Held { .. } => None,
+            Hold::NotBalanceable => Some(LoadReason::NotBalanceableInsideCones),
+            Hold::ExceedsLimits { .. } => Some(LoadReason::ExceedsForceLimits),
+        }
+    }
+}
+
+/// Solve every load of the grasp, in order.
 pub fn loads(
     grasp: &Grasp,
     map: &GraspMap,
+    rank: &Rank,
     settings: &Settings,
-) -> Result<Vec<LoadResult>, String> {
+) -> Result<Vec<Hold>, SolverError> {
+    let limits: Vec<Option<f64>> = grasp.contacts.iter().map(|c| c.max_normal_force).collect();
     grasp
         .loads
         .iter()
-        .map(|l| hold(grasp, map, l, settings))
+        .enumerate()
+        .map(|(index, load)| {
+            hold(map, rank, load, &limits, settings).map_err(|f| SolverError {
+                program: Which::Load { index },
+                status: f.status,
+                iterations: f.iterations,
+            })
+        })
         .collect()
 }
 
 fn hold(
-    grasp: &Grasp,
     map: &GraspMap,
+    rank: &Rank,
     load: &Load,
-    settings: &Settings,
-) -> Result<LoadResult, String> {
-    let limits: Vec<Option<f64>> = grasp.contacts.iter().map(|c| c.max_normal_force).collect();
-    let limited = limits.iter().any(Option::is_some);
-    let mut result = LoadResult {
-        name: load.name.clone(),
-        wrench: load.wrench.clone(),
-        holds: false,
-        peak_normal_force: None,
-        contact_forces: None,
-        reason: None,
-        peak_without_limits: None,
-    };
-    match least_grip(map, &load.wrench, &limits, settings)? {
-        Some((t, f)) => {
-            result.holds = true;
-            result.peak_normal_force = Some(t);
-            result.contact_forces = Some(f);
-        }
-        None if limited => {
-            match least_grip(map, &load.wrench, &vec![None; limits.len()], settings)? {
-                Some((t, _)) => {
-                    result.reason = Some(LoadReason::ExceedsForceLimits);
-                    result.peak_without_limits = Some(t);
-                }
-                None => result.reason = Some(LoadReason::NotBalanceableInsideCones),
-            }
-        }
-        None => result.reason = Some(LoadReason::NotBalanceableInsideCones),
-    }
-    Ok(result)
-}
-
-/// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit.
-/// Solved on the unit-free G_u; the answer is in file units.
-pub fn least_grip(
-    map: &GraspMap,
-    w_ext: &[f64],
     limits: &[Option<f64>],
     settings: &Settings,
-) -> Result<Option<(f64, Vec<f64>)>, String> {
+) -> Result<Hold, Failure> {
+    let unlimited = vec![None; limits.len()];
+    let Some((t0, f0)) = least_grip(map, rank, load, &unlimited, settings)? else {
+        return Ok(Hold::NotBalanceable);
+    };
+    // The unlimited optimum is optimal with the limits too when it respects them.
+    let within =
+        (0..map.models.len()).all(|i| limits[i].is_none_or(|l| f0[map.normal_column(i)] <= l));
+    if within {
+        return Ok(Hold::Held {
+            peak: t0,
+            contact_forces: f0,
+        });
+    }
+    Ok(match least_grip(map, rank, load, limits, settings)? {
+        Some((peak, contact_forces)) => Hold::Held {
+            peak,
+            contact_forces,
+        },
+        None => Hold::ExceedsLimits {
+            peak_without_limits: t0,
+        },
+    })
+}
+
+/// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit, for
+/// the unit load; the answer (peak, forces in file units) is scaled back and checked.
+/// `None`: infeasible.
+pub fn least_grip(
+    map: &GraspMap,
+    rank: &Rank,
+    load: &Load,
+    limits: &[Option<f64>],
+    settings: &Settings,
+) -> Result<Option<(f64, Vec<f64>)>, Failure> {
     let p = map.wrench_dim();
     let m = map.columns();
+    let w_c = map.intrinsic_wrench(&load.wrench, load.point.as_ref());
+    let size = vector::norm(w_c.as_slice());
+    if size == 0.0 {
+        return Ok(Some((0.0, vec![0.0; m])));
+    }
+    let unit = w_c / size;
     let t = m;
-    let w_n = map.normalise_wrench(w_ext);
     let mut prog = Program::new(m + 1);
     prog.set_cost(t, 1.0);
     for r in 0..p {
-        prog.equal((0..m).map(|j| (j, map.g_u[(r, j)])), -w_n[r]);
+        prog.equal((0..m).map(|j| (j, map.g_c[(r, j)])), -unit[r]);
     }
-    prog.friction_cones(&map.cones, &map.offsets, None, 1.0);
-    for (i, cone) in map.cones.iter().enumerate() {
-        let n = map.offsets[i] + cone.normal_index();
-        prog.nonneg(&[(t, 1.0), (n, -1.0)], 0.0);
+    for (i, model) in map.models_c().iter().enumerate() {
+        let off = map.offsets[i];
+        let shifted = |r: &crate::contact::ConeRow| {
+            r.terms()
+                .iter()
+                .map(|&(k, v)| (off + k, v))
+                .collect::<Vec<_>>()
+        };
+        for block in model.cone() {
+            match block {
+                ConeBlock::Nonneg(rows) => {
+                    for r in &rows {
+                        prog.nonneg(shifted(r), 0.0);
+                    }
+                }
+                ConeBlock::SecondOrder(rows) => prog.soc(rows.iter().map(shifted)),
+            }
+        }
+        let n = map.normal_column(i);
+        prog.nonneg([(t, 1.0), (n, -1.0)], 0.0);
         if let Some(limit) = limits[i] {
-            prog.nonneg(&[(n, -1.0)], limit);
+            prog.nonneg([(n, -1.0)], limit / size);
         }
     }
-    let sol = prog.solve(settings);
-    match sol.outcome {
-        Outcome::Solved => {
-            let f = map.to_file_units(&sol.x[..m]);
-            Ok(Some((sol.x[t], f)))
+    let mut attempt = Attempt::Fast;
+    loop {
+        let sol = match attempt {
+            Attempt::Fast => prog.solve(&settings.solver)?,
+            Attempt::Careful => prog.solve_with(&settings.solver, Attempt::Careful)?,
+        };
+        if sol.status == Status::Infeasible {
+            return Ok(None);
         }
-        Outcome::Infeasible => Ok(None),
-        Outcome::Failed => Err(format!(
-            "the conic solver did not converge on a load ({} iterations)",
-            sol.iterations
-        )),
+        // Remove the balance residual (least-norm), then scale back to the load.
+        let f = &sol.x[..m];
+        let r: Vec<f64> = (0..p)
+            .map(|row| (0..m).map(|j| map.g_c[(row, j)] * f[j]).sum::<f64>() + unit[row])
+            .collect();
+        let delta = rank.svd.least_norm(&r, rank.rank);
+        let f: Vec<f64> = f.iter().zip(&delta).map(|(x, d)| (x - d) * size).collect();
+        let f = map.intrinsic_force_to_file(&f);
+        let peak = (0..map.models.len())
+            .map(|i| f[map.normal_column(i)])
+            .fold(0.0_f64, f64::max);
+        let checked = certificate::check_balance(
+            map,
+            &f,
+            &load.wrench,
+            limits,
+            peak,
+            settings.certificate_tolerance,
+            settings.load_tolerance,
+        );
+        match checked {
+            Ok(()) => return Ok(Some((peak, f))),
+            Err(_) if attempt == Attempt::Fast => attempt = Attempt::Careful,
+            Err(defect) => {
+                return Err(Failure {
+                    status: format!("its contact forces failed their check: {defect}"),
+                    iterations: sol.iterations,
+                })
+            }
+        }
     }
 }

@@ -1,10 +1,14 @@
-//! The `grasp` command: a thin clap layer over the library.
+//! The `grasp` command: a thin clap layer over the library. It parses arguments, runs,
+//! and maps the outcome to an exit status; a closed stdout ends the run quietly.
 
-use std::io::{Read, Write};
+use std::ffi::OsString;
+use std::io::{self, IsTerminal, Write};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use grasp::{Options, Record};
+use grasp::batch::{self, Analysed, Entry};
+use grasp::check::{self, CheckOptions, ExitStatus, Format};
+use grasp::{Options, QualityRequest, Settings};
 
 const EXAMPLE: &str = "\
 Example:
@@ -21,10 +25,14 @@ Example:
   normal = [0.0, -1.0, 0.0]
 
   $ grasp analyze pinch.toml | jq -c '{rank, force_closure, margin: .closure.margin}'
-  {\"rank\":6,\"force_closure\":true,\"margin\":0.10000000008111731}
+  {\"rank\":6,\"force_closure\":true,\"margin\":0.09999999955685864}
 
-  The margin is γ/2 (theory §4): squeezing with normal force 1/2 per finger leaves
-  torsional friction γ·1/2 to spare.";
+  The margin is γ/(2L) = 0.1 (theory §4, L = 1): squeezing with normal force 1/2 per
+  finger leaves torsional friction γ·1/2 to spare.
+
+Exit status: 0 every file analysed, 2 some file could not be read or analysed (its
+error record is on stdout, a human line on stderr) or a usage error.
+The grasp file format and every report field: README.md, \"The grasp file format\".";
 
 #[derive(Parser)]
 #[command(name = "grasp", version, about = "Grasp evaluator: grasp map, exact-cone force closure, quality and loads", after_help = EXAMPLE)]
@@ -51,23 +59,31 @@ Example:
   ...
   7 passed, 0 failed
 
-Exit status: 0 every file passed, 1 some expectation failed, 2 some file was bad.
+Exit status: 0 every file passed, 1 some expectation failed, 2 some file was bad or
+unreadable, a directory held no grasp files, or a usage error.
 A file without [expect] is expected to be force-closure.";
 
 #[derive(clap::Args)]
 struct CheckArgs {
-    /// Grasp files and directories (searched recursively for *.toml)
+    /// Grasp files and directories (searched recursively for *.toml); `-` reads one file
+    /// from standard input
     #[arg(required = true, value_name = "PATH")]
-    paths: Vec<String>,
+    paths: Vec<OsString>,
     /// Report format
     #[arg(long, value_enum, default_value_t = FormatName::Brief)]
     format: FormatName,
+    #[command(flatten)]
+    jobs: JobsArg,
+    /// Relative gap at which ε stops, for files that expect min_epsilon
+    #[arg(long, value_name = "TOL", default_value_t = Settings::default().epsilon.tolerance, value_parser = positive_f64)]
+    epsilon_tolerance: f64,
+}
+
+#[derive(clap::Args)]
+struct JobsArg {
     /// Files analysed at once (default: one per core)
     #[arg(long, short = 'j', value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
     jobs: Option<u32>,
-    /// Relative gap at which ε stops, for files that expect min_epsilon
-    #[arg(long, value_name = "TOL", default_value_t = 1e-3, value_parser = positive_f64)]
-    epsilon_tolerance: f64,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -83,14 +99,28 @@ enum FormatName {
     Json,
 }
 
+impl From<FormatName> for Format {
+    fn from(f: FormatName) -> Format {
+        match f {
+            FormatName::Brief => Format::Brief,
+            FormatName::Junit => Format::Junit,
+            FormatName::Github => Format::Github,
+            FormatName::Json => Format::Json,
+        }
+    }
+}
+
 #[derive(clap::Args)]
 struct AnalyzeArgs {
-    /// Grasp files (TOML); `-` reads one file from standard input
-    #[arg(required = true, value_name = "FILE")]
-    files: Vec<String>,
+    /// Grasp files (TOML) and directories (searched recursively for *.toml); `-` reads one
+    /// file from standard input
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<OsString>,
     /// Indent the JSON (one object per file, still in input order)
     #[arg(long)]
     pretty: bool,
+    #[command(flatten)]
+    jobs: JobsArg,
     #[command(flatten)]
     quality: QualityArgs,
 }
@@ -102,7 +132,7 @@ struct QualityArgs {
     #[arg(long)]
     quality: bool,
     /// Relative gap (upper − lower) / upper at which ε stops
-    #[arg(long, value_name = "TOL", default_value_t = 1e-3, value_parser = positive_f64)]
+    #[arg(long, value_name = "TOL", default_value_t = Settings::default().epsilon.tolerance, value_parser = positive_f64)]
     epsilon_tolerance: f64,
     /// Also compute ε on N-edge inscribed pyramids (`quality.linearized`), as GraspIt! and
     /// Dex-Net do; implies --quality
@@ -113,11 +143,15 @@ struct QualityArgs {
 impl QualityArgs {
     fn options(&self) -> Options {
         let mut options = Options {
-            quality: self.quality || self.friction_cone_edges.is_some(),
-            friction_cone_edges: self.friction_cone_edges.map(|n| n as usize),
+            quality: (self.quality || self.friction_cone_edges.is_some()).then_some(
+                QualityRequest {
+                    linf: true,
+                    friction_cone_edges: self.friction_cone_edges.map(|n| n as usize),
+                },
+            ),
             ..Options::default()
         };
-        options.settings.epsilon_tolerance = self.epsilon_tolerance;
+        options.settings.epsilon.tolerance = self.epsilon_tolerance;
         options
     }
 }
@@ -131,163 +165,124 @@ fn positive_f64(s: &str) -> Result<f64, String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command {
+    let status = match cli.command {
         Command::Analyze(args) => analyze(args),
         Command::Check(args) => check(args),
+    };
+    match status {
+        Ok(status) => ExitCode::from(status.code()),
+        // `grasp … | head` closes the pipe early: that is how a reader says it has enough.
+        Err(e) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            let _ = writeln!(io::stderr(), "error: cannot write output: {e}");
+            ExitCode::from(ExitStatus::Error.code())
+        }
     }
 }
 
-fn check(args: CheckArgs) -> ExitCode {
-    use grasp::check::{self, Summary};
-    use rayon::prelude::*;
-    use std::io::IsTerminal;
+/// Usage errors found after clap: printed, exit 2.
+fn usage(message: &str) -> io::Result<ExitStatus> {
+    let _ = writeln!(io::stderr(), "error: {message}");
+    Ok(ExitStatus::Error)
+}
 
-    let mut options = Options::default();
-    options.settings.epsilon_tolerance = args.epsilon_tolerance;
-    options.skip_epsilon_linf = !matches!(args.format, FormatName::Json);
-    let name = match args.format {
-        FormatName::Brief => "brief",
-        FormatName::Junit => "junit",
-        FormatName::Github => "github",
-        FormatName::Json => "json",
-    };
-    let mut format = check::format::by_name(name).expect("every format name has a format");
-    let (files, missing) = check::collect(&args.paths);
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.jobs {
-        pool = pool.num_threads(n as usize);
+fn worker_pool(jobs: &JobsArg) -> io::Result<rayon::ThreadPool> {
+    batch::pool(jobs.jobs.map(|n| n as usize)).map_err(io::Error::other)
+}
+
+fn stdin_once(paths: &[OsString]) -> bool {
+    paths.iter().filter(|p| *p == "-").count() <= 1
+}
+
+fn check(args: CheckArgs) -> io::Result<ExitStatus> {
+    if !stdin_once(&args.paths) {
+        return usage("`-` (standard input) can be given only once");
     }
-    let Ok(pool) = pool.build() else {
-        eprintln!("error: cannot start worker threads");
-        return ExitCode::from(2);
-    };
-    let progress = (std::io::stderr().is_terminal() && files.len() >= 200).then(|| {
-        let bar = indicatif::ProgressBar::new(files.len() as u64);
-        bar.set_style(
+    let format = Format::from(args.format);
+    let mut options = CheckOptions::default();
+    options.settings.epsilon.tolerance = args.epsilon_tolerance;
+    options.quality.linf = format.prints_quality();
+    let entries = batch::collect(&args.paths);
+    let pool = worker_pool(&args.jobs)?;
+    let total = entries.len();
+    let bar = (io::stderr().is_terminal() && total >= 200).then(|| {
+        let bar = indicatif::ProgressBar::new(total as u64);
+        if let Ok(style) =
             indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} files {eta}")
-                .expect("the template is valid"),
-        );
+        {
+            bar.set_style(style);
+        }
         bar
     });
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
-    let mut summary = Summary::default();
-    let mut emit = |r: &check::FileResult, out: &mut dyn Write, summary: &mut Summary| {
-        summary.add(r);
-        if let check::Outcome::Error(e) = &r.outcome {
-            if !matches!(args.format, FormatName::Brief) {
-                eprintln!("{}", e.human());
+    let stdout = io::stdout();
+    let mut out = io::BufWriter::new(stdout.lock());
+    let mut err = io::stderr();
+    let summary = check::run(
+        entries,
+        &options,
+        format,
+        &pool,
+        &mut out,
+        &mut err,
+        &mut |done| {
+            if let Some(bar) = &bar {
+                bar.set_position(done as u64);
             }
-        }
-        format.file(r, out)
-    };
-    for r in &missing {
-        if emit(r, &mut out, &mut summary).is_err() {
-            return ExitCode::from(2);
-        }
-    }
-    // Analysed in parallel in chunks, reported in sorted path order.
-    for chunk in files.chunks(256) {
-        let results: Vec<check::FileResult> = pool.install(|| {
-            chunk
-                .par_iter()
-                .map(|path| match read_input(path) {
-                    Ok(bytes) => check::check_file(path, &bytes, &options),
-                    Err(message) => check::FileResult {
-                        path: path.clone(),
-                        outcome: check::Outcome::Error(grasp::report::ErrorRecord::new(
-                            path,
-                            &grasp::InputError::new(message),
-                        )),
-                    },
-                })
-                .collect()
-        });
-        for r in &results {
-            if emit(r, &mut out, &mut summary).is_err() {
-                return ExitCode::from(2);
-            }
-        }
-        if let Some(bar) = &progress {
-            bar.inc(chunk.len() as u64);
-        }
-    }
-    if let Some(bar) = progress {
+        },
+    )?;
+    if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    if format.finish(&summary, &mut out).is_err() || out.flush().is_err() {
-        return ExitCode::from(2);
+    out.flush()?;
+    Ok(summary.exit_status())
+}
+
+fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {
+    if !stdin_once(&args.paths) {
+        return usage("`-` (standard input) can be given only once");
     }
-    ExitCode::from(summary.exit_code())
-}
-
-fn read_input(path: &str) -> Result<Vec<u8>, String> {
-    let mut bytes = Vec::new();
-    let res = if path == "-" {
-        std::io::stdin().read_to_end(&mut bytes).map(|_| ())
-    } else {
-        std::fs::File::open(path).and_then(|f| {
-            f.take(grasp::input::MAX_INPUT_BYTES as u64 + 1)
-                .read_to_end(&mut bytes)
-                .map(|_| ())
-        })
-    };
-    res.map(|_| bytes).map_err(|e| format!("cannot read: {e}"))
-}
-
-fn analyze(args: AnalyzeArgs) -> ExitCode {
-    use rayon::prelude::*;
     let options = args.quality.options();
-    if args.files.iter().filter(|f| *f == "-").count() > 1 {
-        eprintln!("error: `-` (standard input) can be given only once");
-        return ExitCode::from(2);
-    }
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
+    let pool = worker_pool(&args.jobs)?;
+    let entries = batch::collect(&args.paths);
+    let stdout = io::stdout();
+    let mut out = io::BufWriter::new(stdout.lock());
     let mut bad = false;
-    // Files are analysed in parallel in chunks and printed in input order.
-    // Files are analysed and serialised in parallel, in chunks, and printed in input order.
-    for chunk in args.files.chunks(512) {
-        let lines: Vec<(String, Option<String>)> = chunk
-            .par_iter()
-            .map(|path| {
-                let record = match read_input(path) {
-                    Ok(bytes) => grasp::analyze_bytes(path, &bytes, &options).record,
-                    Err(message) => Record::Error(grasp::report::ErrorRecord::new(
-                        path,
-                        &grasp::InputError::new(message),
-                    )),
-                };
-                let line = if args.pretty {
-                    serde_json::to_string_pretty(&record)
-                } else {
-                    serde_json::to_string(&record)
-                };
-                let human = match &record {
-                    Record::Error(e) => Some(e.human()),
-                    Record::Report(_) => None,
-                };
-                (line.expect("records serialise"), human)
-            })
-            .collect();
-        for (line, human) in &lines {
+    // Analysed and serialised in parallel, printed in input order.
+    batch::for_each_ordered(
+        &pool,
+        entries,
+        512,
+        |entry| {
+            let analysed = match entry {
+                Entry::Input(source) => Analysed::run(&source, &options),
+                Entry::Unreadable(source, error) => Analysed::unreadable(&source, error),
+            };
+            let record = analysed.record();
+            let line = if args.pretty {
+                serde_json::to_string_pretty(&record)
+            } else {
+                serde_json::to_string(&record)
+            };
+            let human = match &record {
+                grasp::report::Record::Error(e) => Some(e.human()),
+                grasp::report::Record::Report(_) => None,
+            };
+            (line, human)
+        },
+        |(line, human)| -> io::Result<()> {
             if let Some(h) = human {
                 bad = true;
-                eprintln!("{h}");
+                let _ = writeln!(io::stderr(), "{h}");
             }
-            if writeln!(out, "{line}").is_err() {
-                return ExitCode::from(2);
-            }
-        }
-    }
-    if out.flush().is_err() {
-        return ExitCode::from(2);
-    }
-    if bad {
-        ExitCode::from(2)
+            writeln!(out, "{}", line?)
+        },
+    )?;
+    out.flush()?;
+    Ok(if bad {
+        ExitStatus::Error
     } else {
-        ExitCode::SUCCESS
-    }
+        ExitStatus::Success
+    })
 }
 
 #[cfg(test)]

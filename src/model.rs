@@ -1,10 +1,10 @@
 //! The validated, typed grasp that analysis works on. Everything is in the object frame,
 //! in the file's own units; [`crate::input`] builds it and guarantees its invariants
-//! (finite numbers, proper rotations, μ, γ > 0 where required, no soft finger in the plane).
+//! (finite numbers, proper rotations, legal contact models, loads that do not overflow).
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{IsometryMatrix3, Vector3};
 
-pub use crate::contact::{ContactType, Space};
+pub use crate::contact::{ContactModel, ContactType, Space};
 
 /// A grasp read from one file.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,29 +13,28 @@ pub struct Grasp {
     pub space: Space,
     /// `object.characteristic_length`, if the file gave one.
     pub characteristic_length: Option<f64>,
-    /// Pose of the object frame in the world frame (used for `frame = "world"` and gravity).
-    pub object_rotation: Matrix3<f64>,
-    pub object_position: Vector3<f64>,
+    /// Pose of the object frame in the world frame (`frame = "world"` and gravity use it).
+    pub object_pose: IsometryMatrix3<f64>,
     pub contacts: Vec<Contact>,
     pub loads: Vec<Load>,
     pub expect: Expect,
 }
 
-/// One contact, in the object frame. Planar contacts have z = 0 and a rotation whose
-/// top-left 2×2 block is the planar rotation ([`crate::frames`]).
+/// One contact, in the object frame. Planar contacts have z = 0 and a rotation about z.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contact {
     pub name: Option<String>,
-    pub kind: ContactType,
-    pub position: Vector3<f64>,
-    /// R_oc: its columns are the contact axes written in the object frame.
-    pub rotation: Matrix3<f64>,
-    /// Coulomb friction; `None` for frictionless contacts.
-    pub mu: Option<f64>,
-    /// Torsional friction (a length); `None` unless soft finger.
-    pub gamma: Option<f64>,
+    pub model: ContactModel,
+    /// g_oc: translation = the contact point, rotation = R_oc (columns: the contact axes).
+    pub pose: IsometryMatrix3<f64>,
     /// Largest allowed normal force, if limited.
     pub max_normal_force: Option<f64>,
+}
+
+impl Contact {
+    pub fn position(&self) -> Vector3<f64> {
+        self.pose.translation.vector
+    }
 }
 
 /// An external wrench on the object (theory §6), resolved to the object frame at its origin.
@@ -44,6 +43,9 @@ pub struct Load {
     pub name: Option<String>,
     /// `wrench_dim` numbers, force first.
     pub wrench: Vec<f64>,
+    /// For a `mass` load, where its force acts (the centre of mass): the programs take its
+    /// torque about another point from this directly, with no cancellation.
+    pub point: Option<Vector3<f64>>,
 }
 
 /// What `grasp check` compares against (`[expect]`); every field optional.
@@ -69,7 +71,7 @@ impl Grasp {
         let r = self
             .contacts
             .iter()
-            .map(|c| c.position.norm())
+            .map(|c| crate::vector::norm(c.position().as_slice()))
             .fold(0.0_f64, f64::max);
         if r > 0.0 {
             r

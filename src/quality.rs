@@ -2,17 +2,17 @@
 //! proven lower and upper bound, plus the singular-value measures.
 //!
 //! ε = min over unit u of h_W(u). Support points of W are closed-form (each contact's
-//! maximiser, [`crate::contact::Cone::support`]), and every queried h_W(u) bounds ε from
-//! above. Lower bounds come from an inner polytope of support points ([`crate::hull::Hull`]),
-//! whose nearest facet lies inside W, and for ε_L∞ also from a branch and bound over the
-//! sphere of directions ([`crate::sphere`]), whose cells carry linear lower bounds of h_W;
-//! [`epsilon`] says which runs when. All of it runs on the unit-free map G_u.
+//! maximiser, [`crate::contact::ContactModel::support`]), and every queried h_W(u) bounds ε
+//! from above. Lower bounds come from an inner polytope of support points
+//! ([`crate::hull::Hull`]), whose nearest facet lies inside W, and for ε_L∞ also from a branch
+//! and bound over the sphere of directions ([`crate::sphere`]), whose cells carry linear lower
+//! bounds of h_W; [`epsilon`] says which runs when. All of it runs on G_L (theory §3), with
+//! torsion measured as τ/L.
 
-use serde::Serialize;
-
-use crate::contact::{Cone, ContactType, Space};
+use crate::contact::ContactModel;
 use crate::grasp_map::GraspMap;
 use crate::hull::Hull;
+use crate::settings::{EpsilonSettings, QualityRequest};
 use crate::sphere::{SphereSearch, MAX_DIM};
 
 /// How each contact's cone section is represented.
@@ -32,11 +32,11 @@ pub enum Norm {
 }
 
 /// One ε with its bracket.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Epsilon {
     /// The best estimate: `upper`, attained in the direction `weakest_wrench`.
     pub value: f64,
-    /// Proven lower bound (radius of a ball inside the inner polytope).
+    /// Proven lower bound.
     pub lower: f64,
     /// Proven upper bound (a support value of W).
     pub upper: f64,
@@ -46,65 +46,55 @@ pub struct Epsilon {
 }
 
 /// ε on N-edge pyramids, for comparison with tools that linearise cones.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Linearized {
     pub friction_cone_edges: usize,
     pub epsilon_l1: Epsilon,
     pub epsilon_linf: Epsilon,
 }
 
-/// The report's `quality` object.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Every quality measure (the report's `quality` object).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Quality {
     pub characteristic_length: f64,
     pub epsilon_l1: Epsilon,
-    /// None only when the caller asked not to compute it ([`QualityOptions::linf`]).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// None only when the request left it out ([`QualityRequest::linf`]).
     pub epsilon_linf: Option<Epsilon>,
     pub min_singular_value: f64,
     pub isotropy: f64,
     pub ellipsoid_volume: f64,
-    #[serde(skip_serializing_if = "Option::is_none")]
     pub linearized: Option<Linearized>,
 }
 
-/// What quality needs beyond the map.
-#[derive(Debug, Clone, Copy)]
-pub struct QualityOptions {
-    /// Stop when upper − lower ≤ this · upper.
-    pub tolerance: f64,
-    /// Cap on the inner polytope's refinement steps.
-    pub max_steps: usize,
-    /// Cap on the sphere search's support queries (ε_L∞).
-    pub max_queries: usize,
-    pub friction_cone_edges: Option<usize>,
-    /// Compute ε_L∞ of the exact cones (costlier than ε_L1); `grasp check` turns it off for
-    /// reports that never show it.
-    pub linf: bool,
-}
-
-/// All quality measures. `closed` is the force-closure verdict and `weak` a unit direction
-/// (normalised coordinates) that W does not contain beyond the origin, used as the weakest
-/// wrench when the grasp is not force-closure.
+/// All quality measures. `singular_values` are G_L's. When the grasp is not force-closure,
+/// ε's lower bound is 0 and its upper bound h_W(−u) for the direction `weak` (normalised
+/// coordinates; the unresisted wrench, or the margin program's dual when that failed its
+/// check): 0 for a checked certificate, and a true bound in any case.
 pub fn quality(
     map: &GraspMap,
     singular_values: &[f64],
     closed: bool,
-    weak: Option<Vec<f64>>,
-    options: &QualityOptions,
+    weak: Option<&[f64]>,
+    request: &QualityRequest,
+    settings: &EpsilonSettings,
 ) -> Quality {
     let p = map.wrench_dim();
     let eps = |sections, norm| {
         if closed {
-            epsilon(map, sections, norm, options)
+            return epsilon(map, sections, norm, settings);
+        }
+        let weakest_wrench = weak.map_or_else(|| vec![0.0; p], <[f64]>::to_vec);
+        let opposite: Vec<f64> = weakest_wrench.iter().map(|x| -x).collect();
+        let upper = if weak.is_some() {
+            SupportFn::new(map, sections, norm).eval(&opposite).0
         } else {
-            let weakest_wrench = weak.clone().unwrap_or_else(|| vec![0.0; p]);
-            Epsilon {
-                value: 0.0,
-                lower: 0.0,
-                upper: 0.0,
-                weakest_wrench,
-            }
+            0.0
+        };
+        Epsilon {
+            value: upper,
+            lower: 0.0,
+            upper,
+            weakest_wrench,
         }
     };
     let smax = singular_values.first().copied().unwrap_or(0.0);
@@ -121,7 +111,7 @@ pub fn quality(
     // The two measures are independent: compute them side by side.
     let (epsilon_l1, epsilon_linf) = rayon::join(
         || eps(Sections::Exact, Norm::L1),
-        || options.linf.then(|| eps(Sections::Exact, Norm::LInf)),
+        || request.linf.then(|| eps(Sections::Exact, Norm::LInf)),
     );
     Quality {
         characteristic_length: map.length,
@@ -130,7 +120,7 @@ pub fn quality(
         min_singular_value: smin,
         isotropy: if smax > 0.0 { smin / smax } else { 0.0 },
         ellipsoid_volume: volume,
-        linearized: options.friction_cone_edges.map(|n| Linearized {
+        linearized: request.friction_cone_edges.map(|n| Linearized {
             friction_cone_edges: n,
             epsilon_l1: eps(Sections::Pyramid(n), Norm::L1),
             epsilon_linf: eps(Sections::Pyramid(n), Norm::LInf),
@@ -138,72 +128,36 @@ pub fn quality(
     }
 }
 
-/// Support function of one contact's section and its maximiser, exact or pyramidal.
-fn section_support(cone: &Cone, sections: Sections, a: &[f64], f: &mut [f64]) -> f64 {
-    match sections {
-        Sections::Exact => cone.support(a, f),
-        Sections::Pyramid(n) => {
-            // Planar and frictionless cones are polyhedral already.
-            if cone.space == Space::Planar || cone.kind == ContactType::Frictionless {
-                return cone.support(a, f);
-            }
-            // Edges μ(cos θ_k, sin θ_k, 1), θ_k = 2πk/N; torsion ±γ stays separable.
-            let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
-            for k in 0..n {
-                let (s, c) = (std::f64::consts::TAU * k as f64 / n as f64).sin_cos();
-                let v = cone.mu * (c * a[0] + s * a[1]);
-                if v > best.0 {
-                    best = (v, cone.mu * c, cone.mu * s);
-                }
-            }
-            let torsion = cone.torsion_index();
-            let mut value = a[2] + best.0;
-            if let Some(k) = torsion {
-                value += cone.gamma * a[k].abs();
-            }
-            f.iter_mut().for_each(|x| *x = 0.0);
-            if value <= 0.0 {
-                return 0.0;
-            }
-            f[0] = best.1;
-            f[1] = best.2;
-            f[2] = 1.0;
-            if let Some(k) = torsion {
-                f[k] = cone.gamma * a[k].signum();
-            }
-            value
-        }
-    }
-}
-
-/// h_W(u) and a support point of W in direction u (normalised wrench space). Keeps each
-/// column's G_uᵀu and each contact's h_i from the last query, which the curvature reuses.
+/// h_W(u) and a support point of W in direction u (normalised wrench space).
 struct SupportFn<'a> {
     map: &'a GraspMap,
+    /// Each contact's model with torsion as τ/L.
+    models: Vec<ContactModel>,
     sections: Sections,
     norm: Norm,
-    /// The columns of G_u, zero-padded to MAX_DIM so the products have a fixed length.
+    /// The columns of G_L, zero-padded to MAX_DIM so the products have a fixed length.
     columns: Vec<[f64; MAX_DIM]>,
-    /// G_uᵀu at the last query, one entry per force column.
+    /// G_Lᵀu at the last query, one entry per force column.
     a: Vec<f64>,
     f: Vec<f64>,
 }
 
 impl<'a> SupportFn<'a> {
     fn new(map: &'a GraspMap, sections: Sections, norm: Norm) -> Self {
-        let widest = map.cones.iter().map(|c| c.columns()).max().unwrap_or(1);
+        let widest = map.models.iter().map(|c| c.columns()).max().unwrap_or(1);
         let p = map.wrench_dim();
         let columns = (0..map.columns())
             .map(|c| {
                 let mut g = [0.0; MAX_DIM];
                 for (r, x) in g.iter_mut().enumerate().take(p) {
-                    *x = map.g_u[(r, c)];
+                    *x = map.g_l[(r, c)];
                 }
                 g
             })
             .collect();
         SupportFn {
             map,
+            models: map.models_l(),
             sections,
             norm,
             columns,
@@ -222,15 +176,15 @@ impl<'a> SupportFn<'a> {
         let mut point = [0.0; MAX_DIM];
         let mut total = 0.0;
         let mut best = (f64::NEG_INFINITY, usize::MAX);
-        for (i, cone) in map.cones.iter().enumerate() {
+        for (i, model) in self.models.iter().enumerate() {
             let cols = map.range(i);
             let mi = cols.len();
-            let h = section_support(
-                cone,
-                self.sections,
-                &self.a[cols.clone()],
-                &mut self.f[..mi],
-            );
+            let a = &self.a[cols.clone()];
+            let f = &mut self.f[..mi];
+            let h = match self.sections {
+                Sections::Exact => model.support(a, f),
+                Sections::Pyramid(n) => model.pyramid_support(n, a, f),
+            };
             match self.norm {
                 Norm::LInf => {
                     total += h;
@@ -281,7 +235,7 @@ pub fn epsilon(
     map: &GraspMap,
     sections: Sections,
     norm: Norm,
-    options: &QualityOptions,
+    options: &EpsilonSettings,
 ) -> Epsilon {
     let tol = options.tolerance;
     let mut poly = Polytope::new(map, sections, norm, tol);

@@ -1,168 +1,329 @@
-//! The JSON record of one analysed file (schema version 1). Field names are a contract with
-//! users; the README documents each one.
+//! The JSON wire format (schema version 2): every record `grasp` prints, in one place.
+//! Field names and their order are a contract with users; the README documents each one.
+//! The records borrow from the grasp and its analysis, so printing copies nothing.
+//!
+//! Changes from version 1: the top-level `singular_values` are those of the intrinsic G_c
+//! and a soft finger's torsion counts as τ/L in `closure.margin` (theory §3–§4), both now
+//! unit-free; `closure.reason` may be `"within-tolerance"`; certificates are null where
+//! none passes its check; error records carry `schema_version` and `error.kind`.
 
+use nalgebra::{DMatrix, Matrix3};
+use serde::ser::{SerializeSeq, Serializer};
 use serde::Serialize;
 
-use crate::closure::{Closure, Reason};
-use crate::contact::Space;
-use crate::error::InputError;
-use crate::grasp_map::{GraspMap, Rank};
-use crate::loads::LoadResult;
+use crate::closure::{Reason, Verdict};
+use crate::contact::{ContactType, Space};
+use crate::error::{Error, ErrorKind};
+use crate::loads::{Hold, LoadReason};
 use crate::model::Grasp;
-use crate::quality::Quality;
+use crate::quality::{Epsilon, Quality};
+use crate::Analysis;
 
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
-/// One line of `grasp analyze` output: a report, or an input error.
-#[derive(Debug, Clone, Serialize)]
+/// One line of `grasp analyze` output: a report, or an error.
+#[derive(Debug, Serialize)]
 #[serde(untagged)]
-pub enum Record {
-    Report(Box<Report>),
-    Error(ErrorRecord),
+pub enum Record<'a> {
+    Report(Box<Report<'a>>),
+    Error(ErrorRecord<'a>),
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct Report {
+#[derive(Debug, Serialize)]
+pub struct Report<'a> {
     pub schema_version: u32,
-    pub source: String,
-    pub name: Option<String>,
+    pub source: &'a str,
+    pub name: Option<&'a str>,
     pub space: Space,
     pub wrench_dim: usize,
     pub characteristic_length: f64,
-    pub contacts: Vec<ContactRecord>,
-    pub grasp_map: Vec<Vec<f64>>,
+    pub contacts: Vec<ContactRecord<'a>>,
+    pub grasp_map: Rows<'a>,
     pub rank: usize,
-    pub singular_values: Vec<f64>,
+    pub singular_values: &'a [f64],
     pub force_closure: bool,
-    pub closure: ClosureRecord,
-    pub loads: Vec<LoadResult>,
+    pub closure: ClosureRecord<'a>,
+    pub loads: Vec<LoadRecord<'a>>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub quality: Option<Quality>,
+    pub quality: Option<QualityRecord<'a>>,
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct ContactRecord {
+#[derive(Debug, Serialize)]
+pub struct ContactRecord<'a> {
     pub index: usize,
-    pub name: Option<String>,
+    pub name: Option<&'a str>,
     #[serde(rename = "type")]
-    pub kind: crate::contact::ContactType,
-    pub position: Vec<f64>,
+    pub kind: ContactType,
+    /// The first `d` coordinates (planar: 2).
+    pub position: &'a [f64],
     /// R_oc, row by row (planar: 2×2).
-    pub rotation: Vec<Vec<f64>>,
+    pub rotation: Block<'a>,
     pub mu: Option<f64>,
     pub gamma: Option<f64>,
     pub max_normal_force: Option<f64>,
-    pub columns: Vec<usize>,
+    pub columns: Columns,
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct ClosureRecord {
+#[derive(Debug, Serialize)]
+pub struct ClosureRecord<'a> {
     pub margin: Option<f64>,
-    pub internal_force: Option<Vec<f64>>,
-    pub unresisted_wrench: Option<Vec<f64>>,
+    pub internal_force: Option<&'a [f64]>,
+    pub unresisted_wrench: Option<&'a [f64]>,
     pub reason: Option<Reason>,
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct ErrorRecord {
-    pub source: String,
-    pub error: ErrorDetail,
+#[derive(Debug, Serialize)]
+pub struct LoadRecord<'a> {
+    pub name: Option<&'a str>,
+    /// The resolved external wrench on the object (object frame, at its origin).
+    pub wrench: &'a [f64],
+    pub holds: bool,
+    pub peak_normal_force: Option<f64>,
+    pub contact_forces: Option<&'a [f64]>,
+    pub reason: Option<LoadReason>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_without_limits: Option<f64>,
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct ErrorDetail {
+#[derive(Debug, Serialize)]
+pub struct QualityRecord<'a> {
+    pub characteristic_length: f64,
+    pub epsilon_l1: EpsilonRecord<'a>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon_linf: Option<EpsilonRecord<'a>>,
+    pub min_singular_value: f64,
+    pub isotropy: f64,
+    pub ellipsoid_volume: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub linearized: Option<LinearizedRecord<'a>>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct EpsilonRecord<'a> {
+    pub value: f64,
+    pub lower: f64,
+    pub upper: f64,
+    pub weakest_wrench: &'a [f64],
+}
+
+#[derive(Debug, Serialize)]
+pub struct LinearizedRecord<'a> {
+    pub friction_cone_edges: usize,
+    pub epsilon_l1: EpsilonRecord<'a>,
+    pub epsilon_linf: EpsilonRecord<'a>,
+}
+
+/// An error record: the file (or line) that could not be analysed, and why.
+#[derive(Debug, Serialize)]
+pub struct ErrorRecord<'a> {
+    pub schema_version: u32,
+    pub source: &'a str,
+    pub error: ErrorDetail<'a>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct ErrorDetail<'a> {
+    pub kind: ErrorKind,
     pub message: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub line: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub column: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub key: Option<String>,
+    pub key: Option<&'a str>,
 }
 
-impl ErrorRecord {
-    pub fn new(source: &str, e: &InputError) -> Self {
+/// A matrix as a list of its rows.
+#[derive(Debug)]
+pub struct Rows<'a>(pub &'a DMatrix<f64>);
+
+impl Serialize for Rows<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(self.0.nrows()))?;
+        for r in 0..self.0.nrows() {
+            seq.serialize_element(&Row(self.0, r))?;
+        }
+        seq.end()
+    }
+}
+
+struct Row<'a>(&'a DMatrix<f64>, usize);
+
+impl Serialize for Row<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.row(self.1).iter())
+    }
+}
+
+/// The top-left d×d block of a rotation, row by row.
+#[derive(Debug)]
+pub struct Block<'a>(&'a Matrix3<f64>, usize);
+
+impl Serialize for Block<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let d = self.1;
+        let mut seq = s.serialize_seq(Some(d))?;
+        for r in 0..d {
+            let row: Vec<f64> = (0..d).map(|c| self.0[(r, c)]).collect();
+            seq.serialize_element(&row)?;
+        }
+        seq.end()
+    }
+}
+
+/// A range of column indices, as a list.
+#[derive(Debug)]
+pub struct Columns(std::ops::Range<usize>);
+
+impl Serialize for Columns {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.clone())
+    }
+}
+
+impl<'a> Report<'a> {
+    /// The report of an analysed grasp.
+    pub fn new(source: &'a str, grasp: &'a Grasp, analysis: &'a Analysis) -> Self {
+        let map = &analysis.map;
+        let d = grasp.space.dim();
+        let contacts = grasp
+            .contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ContactRecord {
+                index: i,
+                name: c.name.as_deref(),
+                kind: c.model.kind(),
+                position: &c.pose.translation.vector.as_slice()[..d],
+                rotation: Block(c.pose.rotation.matrix(), d),
+                mu: c.model.mu(),
+                gamma: c.model.gamma(),
+                max_normal_force: c.max_normal_force,
+                columns: Columns(map.range(i)),
+            })
+            .collect();
+        let closure = &analysis.closure;
+        let (internal_force, unresisted_wrench, reason) = match &closure.verdict {
+            Verdict::Closed { internal_force } => (Some(internal_force.as_slice()), None, None),
+            Verdict::Open {
+                reason,
+                unresisted_wrench,
+            } => (None, unresisted_wrench.as_deref(), Some(*reason)),
+        };
+        let loads = grasp
+            .loads
+            .iter()
+            .zip(&analysis.loads)
+            .map(|(load, hold)| {
+                let (peak, forces, without) = match hold {
+                    Hold::Held {
+                        peak,
+                        contact_forces,
+                    } => (Some(*peak), Some(contact_forces.as_slice()), None),
+                    Hold::NotBalanceable => (None, None, None),
+                    Hold::ExceedsLimits {
+                        peak_without_limits,
+                    } => (None, None, Some(*peak_without_limits)),
+                };
+                LoadRecord {
+                    name: load.name.as_deref(),
+                    wrench: &load.wrench,
+                    holds: hold.holds(),
+                    peak_normal_force: peak,
+                    contact_forces: forces,
+                    reason: hold.reason(),
+                    peak_without_limits: without,
+                }
+            })
+            .collect();
+        Report {
+            schema_version: SCHEMA_VERSION,
+            source,
+            name: grasp.name.as_deref(),
+            space: grasp.space,
+            wrench_dim: map.wrench_dim(),
+            characteristic_length: map.length,
+            contacts,
+            grasp_map: Rows(&map.g),
+            rank: analysis.rank.rank,
+            singular_values: &analysis.rank.singular_values,
+            force_closure: closure.force_closure(),
+            closure: ClosureRecord {
+                margin: closure.margin,
+                internal_force,
+                unresisted_wrench,
+                reason,
+            },
+            loads,
+            quality: analysis.quality.as_ref().map(QualityRecord::new),
+        }
+    }
+}
+
+impl<'a> EpsilonRecord<'a> {
+    fn new(e: &'a Epsilon) -> Self {
+        EpsilonRecord {
+            value: e.value,
+            lower: e.lower,
+            upper: e.upper,
+            weakest_wrench: &e.weakest_wrench,
+        }
+    }
+}
+
+impl<'a> QualityRecord<'a> {
+    fn new(q: &'a Quality) -> Self {
+        QualityRecord {
+            characteristic_length: q.characteristic_length,
+            epsilon_l1: EpsilonRecord::new(&q.epsilon_l1),
+            epsilon_linf: q.epsilon_linf.as_ref().map(EpsilonRecord::new),
+            min_singular_value: q.min_singular_value,
+            isotropy: q.isotropy,
+            ellipsoid_volume: q.ellipsoid_volume,
+            linearized: q.linearized.as_ref().map(|l| LinearizedRecord {
+                friction_cone_edges: l.friction_cone_edges,
+                epsilon_l1: EpsilonRecord::new(&l.epsilon_l1),
+                epsilon_linf: EpsilonRecord::new(&l.epsilon_linf),
+            }),
+        }
+    }
+}
+
+impl<'a> ErrorRecord<'a> {
+    pub fn new(source: &'a str, e: &'a Error) -> Self {
+        let input = e.as_input();
         ErrorRecord {
-            source: source.to_string(),
+            schema_version: SCHEMA_VERSION,
+            source,
             error: ErrorDetail {
-                message: e.message.clone(),
-                line: e.line,
-                column: e.column,
-                key: e.key.clone(),
+                kind: e.kind(),
+                message: e.to_string(),
+                line: input.and_then(|i| i.line),
+                column: input.and_then(|i| i.column),
+                key: input.and_then(|i| i.key.as_deref()),
             },
         }
     }
 
-    /// `error: path:line:col: message`, the human form on stderr.
-    pub fn human(&self) -> String {
-        let mut place = self.source.clone();
+    /// `SOURCE:LINE:COL` as far as known.
+    pub fn place(&self) -> String {
+        let mut place = self.source.to_string();
         if let Some(l) = self.error.line {
             place.push_str(&format!(":{l}"));
             if let Some(c) = self.error.column {
                 place.push_str(&format!(":{c}"));
             }
         }
-        format!("error: {place}: {}", self.error.message)
+        place
     }
-}
 
-impl Record {
-    pub fn source(&self) -> &str {
-        match self {
-            Record::Report(r) => &r.source,
-            Record::Error(e) => &e.source,
-        }
-    }
-}
-
-/// Assemble the report of an analysed grasp.
-pub fn report(
-    source: &str,
-    grasp: &Grasp,
-    map: &GraspMap,
-    rank: &Rank,
-    closure: &Closure,
-    loads: Vec<LoadResult>,
-    quality: Option<Quality>,
-) -> Report {
-    let d = grasp.space.dim();
-    let contacts = grasp
-        .contacts
-        .iter()
-        .enumerate()
-        .map(|(i, c)| ContactRecord {
-            index: i,
-            name: c.name.clone(),
-            kind: c.kind,
-            position: c.position.iter().take(d).copied().collect(),
-            rotation: (0..d)
-                .map(|r| (0..d).map(|k| c.rotation[(r, k)]).collect())
-                .collect(),
-            mu: c.mu,
-            gamma: c.gamma,
-            max_normal_force: c.max_normal_force,
-            columns: map.range(i).collect(),
-        })
-        .collect();
-    Report {
-        schema_version: SCHEMA_VERSION,
-        source: source.to_string(),
-        name: grasp.name.clone(),
-        space: grasp.space,
-        wrench_dim: map.wrench_dim(),
-        characteristic_length: map.length,
-        contacts,
-        grasp_map: map.rows(),
-        rank: rank.rank,
-        singular_values: rank.singular_values.clone(),
-        force_closure: closure.force_closure,
-        closure: ClosureRecord {
-            margin: closure.margin,
-            internal_force: closure.internal_force.clone(),
-            unresisted_wrench: closure.unresisted_wrench.clone(),
-            reason: closure.reason,
-        },
-        loads,
-        quality,
+    /// `error: SOURCE:LINE:COL: message`, the human form on stderr, on one line: every
+    /// echoed value is escaped ([`crate::text::escape`]).
+    pub fn human(&self) -> String {
+        format!(
+            "error: {}: {}",
+            crate::text::escape(&self.place()),
+            crate::text::escape(&self.error.message)
+        )
     }
 }

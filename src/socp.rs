@@ -1,5 +1,10 @@
 //! A thin layer over clarabel: conic programs written as rows "expression ∈ cone", solved
-//! with the banner off. Closure (theory §4) and loads (theory §6) both build on it.
+//! with the banner off. It knows rows and cones only; closure (theory §4) and loads
+//! (theory §6) build their programs on it.
+//!
+//! A solve is tried fast first (a solver reused per thread and shape, no equilibration, no
+//! iterative refinement), then carefully (a fresh solver with both, more iterations). Only
+//! `Solved` and `PrimalInfeasible` count: a reduced-accuracy answer is not an answer.
 
 use std::cell::RefCell;
 
@@ -8,8 +13,7 @@ use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
-use crate::contact::{Block, Cone};
-use crate::settings::Settings;
+use crate::settings::SolverSettings;
 
 /// minimise qᵀx subject to rows of the form `Σ terms + constant ∈ K`.
 #[derive(Debug, Clone, Default)]
@@ -22,23 +26,39 @@ pub struct Program {
     cones: Vec<SupportedConeT<f64>>,
 }
 
-/// How a program ended.
+/// How a solved program ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
+pub enum Status {
     Solved,
+    /// The dual variables are a certificate of infeasibility.
     Infeasible,
-    /// The solver stopped without an answer (iteration limit, numerical trouble).
-    Failed,
 }
 
 #[derive(Debug, Clone)]
 pub struct Solution {
-    pub outcome: Outcome,
+    pub status: Status,
     pub x: Vec<f64>,
     /// Dual variables, one per row in the order the rows were added. For an equality row
     /// `Σ a_j x_j = r` its sign is that of the Lagrangian term z·(r − a·x).
     pub z: Vec<f64>,
     pub iterations: u32,
+}
+
+/// Neither attempt gave an answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Failure {
+    /// clarabel's last status (`MaxIterations`, `NumericalError`, `AlmostSolved`, …).
+    pub status: String,
+    pub iterations: u32,
+}
+
+/// How hard to try.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Attempt {
+    /// A cached solver, no equilibration or refinement.
+    Fast,
+    /// A fresh solver with equilibration, iterative refinement and more iterations.
+    Careful,
 }
 
 impl Program {
@@ -53,10 +73,6 @@ impl Program {
 
     pub fn set_cost(&mut self, j: usize, c: f64) {
         self.q[j] = c;
-    }
-
-    pub fn rows(&self) -> usize {
-        self.b.len()
     }
 
     fn push_row(&mut self, a: impl IntoIterator<Item = (usize, f64)>, b: f64) {
@@ -83,53 +99,19 @@ impl Program {
     }
 
     /// `Σ terms + constant ≥ 0`.
-    pub fn nonneg(&mut self, terms: &[(usize, f64)], constant: f64) {
-        self.push_row(terms.iter().map(|&(j, v)| (j, -v)), constant);
+    pub fn nonneg(&mut self, terms: impl IntoIterator<Item = (usize, f64)>, constant: f64) {
+        self.push_row(terms.into_iter().map(|(j, v)| (j, -v)), constant);
         self.push_cone(SupportedConeT::NonnegativeConeT(1));
     }
 
-    /// `(e_0, e_1, …)` in the second-order cone: ‖(e_1, …)‖ ≤ e_0.
-    pub fn soc(&mut self, exprs: &[(Vec<(usize, f64)>, f64)]) {
-        for (terms, constant) in exprs {
-            self.push_row(terms.iter().map(|&(j, v)| (j, -v)), *constant);
+    /// `(e_0, e_1, …)` in the second-order cone: ‖(e_1, …)‖ ≤ e_0, each row `Σ terms`.
+    pub fn soc<T: IntoIterator<Item = (usize, f64)>>(&mut self, rows: impl IntoIterator<Item = T>) {
+        let mut d = 0;
+        for terms in rows {
+            self.push_row(terms.into_iter().map(|(j, v)| (j, -v)), 0.0);
+            d += 1;
         }
-        self.push_cone(SupportedConeT::SecondOrderConeT(exprs.len()));
-    }
-
-    /// f_i ∈ FC_i for every contact, with the margin variable `s` entering as theory §4
-    /// says when given (in torsion rows with the factor `torsion_margin`). `offsets[i]` is
-    /// contact i's first variable.
-    pub fn friction_cones(
-        &mut self,
-        cones: &[Cone],
-        offsets: &[usize],
-        s: Option<usize>,
-        torsion_margin: f64,
-    ) {
-        for (cone, &off) in cones.iter().zip(offsets) {
-            for block in cone.blocks() {
-                let lower = |e: &crate::contact::Expr| {
-                    let mut t: Vec<(usize, f64)> =
-                        e.terms.iter().map(|&(k, v)| (off + k, v)).collect();
-                    if let (Some(s), true) = (s, e.margin != 0.0) {
-                        let factor = if e.torsion { torsion_margin } else { 1.0 };
-                        t.push((s, e.margin * factor));
-                    }
-                    t
-                };
-                match block {
-                    Block::Nonneg(exprs) => {
-                        for e in &exprs {
-                            self.nonneg(&lower(e), 0.0);
-                        }
-                    }
-                    Block::Soc(exprs) => {
-                        let rows: Vec<_> = exprs.iter().map(|e| (lower(e), 0.0)).collect();
-                        self.soc(&rows);
-                    }
-                }
-            }
-        }
+        self.push_cone(SupportedConeT::SecondOrderConeT(d));
     }
 
     /// A, in clarabel's compressed-column form.
@@ -151,22 +133,24 @@ impl Program {
         CscMatrix::new(m, self.n, colptr, rowval, nzval)
     }
 
-    /// Build clarabel's solver for this program (its setup: KKT assembly, ordering,
-    /// symbolic factorisation). `None` when clarabel refuses the data.
-    pub fn setup(&self, settings: &Settings) -> Option<DefaultSolver<f64>> {
-        self.setup_with(solver_settings(settings))
-    }
-
-    /// [`Program::setup`] with clarabel's own settings.
-    pub fn setup_with(&self, settings: DefaultSettings<f64>) -> Option<DefaultSolver<f64>> {
+    /// A fresh clarabel solver for this program with the given attempt's settings.
+    pub fn setup(&self, settings: &SolverSettings, attempt: Attempt) -> Option<DefaultSolver<f64>> {
         let a = self.matrix();
         let p = CscMatrix::zeros((self.n, self.n));
-        DefaultSolver::new(&p, &self.q, &a, &self.b, &self.cones, settings).ok()
+        DefaultSolver::new(
+            &p,
+            &self.q,
+            &a,
+            &self.b,
+            &self.cones,
+            solver_settings(settings, attempt),
+        )
+        .ok()
     }
 
     /// What must match for a solver to be reused: the sparsity pattern, the cones and the
     /// settings.
-    fn shape(&self, a: &CscMatrix<f64>, settings: &Settings) -> Shape {
+    fn shape(&self, a: &CscMatrix<f64>, settings: &SolverSettings) -> Shape {
         use SupportedConeT::*;
         let cones = self
             .cones
@@ -183,29 +167,31 @@ impl Program {
             colptr: a.colptr.clone(),
             rowval: a.rowval.clone(),
             cones,
-            settings: [
-                settings.solver_tolerance.to_bits(),
-                u64::from(settings.solver_max_iter),
-                u64::from(settings.solver_refine),
-            ],
+            settings: [settings.tolerance.to_bits(), u64::from(settings.max_iter)],
         }
     }
 
-    /// Solve. Without equilibration a clarabel solver depends only on the data it is given,
-    /// so one is kept per thread and shape and reused with new data (skipping its setup);
-    /// the result is the same as a fresh solver's.
-    pub fn solve(&self, settings: &Settings) -> Solution {
-        let failed = || Solution {
-            outcome: Outcome::Failed,
-            x: vec![f64::NAN; self.n],
-            z: vec![f64::NAN; self.b.len()],
+    /// Solve: fast, then carefully if the fast attempt gives no clear answer.
+    pub fn solve(&self, settings: &SolverSettings) -> Result<Solution, Failure> {
+        self.solve_with(settings, Attempt::Fast)
+            .or_else(|_| self.solve_with(settings, Attempt::Careful))
+    }
+
+    /// One attempt. Without equilibration a clarabel solver depends only on the data it is
+    /// given, so the fast attempt keeps one per thread and shape and reuses it with new data
+    /// (skipping its setup); the result is the same as a fresh solver's.
+    pub fn solve_with(
+        &self,
+        settings: &SolverSettings,
+        attempt: Attempt,
+    ) -> Result<Solution, Failure> {
+        let refused = || Failure {
+            status: "refused the program's data".into(),
             iterations: 0,
         };
-        if settings.solver_equilibrate {
-            return match self.setup(settings) {
-                Some(mut solver) => run(&mut solver),
-                None => failed(),
-            };
+        if attempt == Attempt::Careful {
+            let mut solver = self.setup(settings, attempt).ok_or_else(refused)?;
+            return run(&mut solver);
         }
         let a = self.matrix();
         let shape = self.shape(&a, settings);
@@ -222,16 +208,15 @@ impl Program {
                 cache.remove(k);
             }
             let p = CscMatrix::zeros((self.n, self.n));
-            let Ok(mut solver) = DefaultSolver::new(
+            let mut solver = DefaultSolver::new(
                 &p,
                 &self.q,
                 &a,
                 &self.b,
                 &self.cones,
-                solver_settings(settings),
-            ) else {
-                return failed();
-            };
+                solver_settings(settings, attempt),
+            )
+            .map_err(|_| refused())?;
             let sol = run(&mut solver);
             if cache.len() >= SOLVER_CACHE {
                 cache.remove(0);
@@ -255,39 +240,47 @@ struct Shape {
     colptr: Vec<usize>,
     rowval: Vec<usize>,
     cones: Vec<(u8, usize)>,
-    /// The settings that reach clarabel (equilibration is off whenever a solver is reused).
-    settings: [u64; 3],
+    /// The settings that reach clarabel's fast attempt.
+    settings: [u64; 2],
 }
 
-fn run(solver: &mut DefaultSolver<f64>) -> Solution {
+fn run(solver: &mut DefaultSolver<f64>) -> Result<Solution, Failure> {
     solver.solve();
     let sol = &solver.solution;
-    let outcome = match sol.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Outcome::Solved,
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-            Outcome::Infeasible
+    let status = match sol.status {
+        SolverStatus::Solved => Status::Solved,
+        SolverStatus::PrimalInfeasible => Status::Infeasible,
+        other => {
+            return Err(Failure {
+                status: format!("{other:?}"),
+                iterations: sol.iterations,
+            })
         }
-        _ => Outcome::Failed,
     };
-    Solution {
-        outcome,
+    Ok(Solution {
+        status,
         x: sol.x.clone(),
         z: sol.z.clone(),
         iterations: sol.iterations,
-    }
+    })
 }
 
-fn solver_settings(s: &Settings) -> DefaultSettings<f64> {
+fn solver_settings(s: &SolverSettings, attempt: Attempt) -> DefaultSettings<f64> {
+    let careful = attempt == Attempt::Careful;
     DefaultSettingsBuilder::default()
         .verbose(false)
-        .max_iter(s.solver_max_iter)
-        .tol_gap_abs(s.solver_tolerance)
-        .tol_gap_rel(s.solver_tolerance)
-        .tol_feas(s.solver_tolerance)
-        .tol_infeas_abs(s.solver_tolerance)
-        .tol_infeas_rel(s.solver_tolerance)
-        .equilibrate_enable(s.solver_equilibrate)
-        .iterative_refinement_enable(s.solver_refine)
+        .max_iter(if careful {
+            s.fallback_max_iter
+        } else {
+            s.max_iter
+        })
+        .tol_gap_abs(s.tolerance)
+        .tol_gap_rel(s.tolerance)
+        .tol_feas(s.tolerance)
+        .tol_infeas_abs(s.tolerance)
+        .tol_infeas_rel(s.tolerance)
+        .equilibrate_enable(careful)
+        .iterative_refinement_enable(careful)
         .build()
         .expect("the solver settings are valid")
 }
@@ -295,32 +288,44 @@ fn solver_settings(s: &Settings) -> DefaultSettings<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::closure::{margin_program, MarginForm};
-    use crate::grasp_map::GraspMap;
 
-    fn program(mu: f64, shift: f64) -> Program {
-        let text = format!(
-            "[defaults]\ntype = \"soft-finger\"\nmu = {mu}\ngamma = 0.1\n\
-             [[contact]]\nposition = [0.1, -1.0, {shift}]\nnormal = [0.0, 1.0, 0.1]\n\
-             [[contact]]\nposition = [0.0, 1.0, 0.2]\nnormal = [0.1, -1.0, 0.0]\n\
-             [[contact]]\nposition = [1.0, 0.0, 0.0]\nnormal = [-1.0, 0.2, 0.0]\n"
-        );
-        let g = crate::input::parse_grasp(&text, &Settings::default()).unwrap();
-        margin_program(&GraspMap::new(&g), MarginForm::UnitFree)
+    /// minimise −s subject to x + y = 1, x ≥ s, y ≥ s, |x − y| ≤ x + y (a toy margin).
+    fn toy(shift: f64) -> Program {
+        let mut p = Program::new(3);
+        p.set_cost(2, -1.0);
+        p.equal([(0, 1.0), (1, 1.0)], 1.0 + shift);
+        p.nonneg([(0, 1.0), (2, -1.0)], 0.0);
+        p.nonneg([(1, 1.0), (2, -1.0)], 0.0);
+        p.soc([vec![(0, 1.0), (1, 1.0)], vec![(0, 1.0), (1, -1.0)]]);
+        p
     }
 
     #[test]
     fn a_reused_solver_gives_exactly_what_a_fresh_one_gives() {
-        let settings = Settings::default();
-        let (a, b) = (program(0.5, 0.0), program(0.3, 0.4));
-        let mut fresh = b.setup(&settings).unwrap();
-        let want = run(&mut fresh);
+        let settings = SolverSettings::default();
+        let (a, b) = (toy(0.0), toy(0.5));
+        let mut fresh = b.setup(&settings, Attempt::Fast).unwrap();
+        let want = run(&mut fresh).unwrap();
         let _ = a.solve(&settings); // sets up and caches a solver of this shape
-        let got = b.solve(&settings); // reuses it with b's data
-        assert_eq!(got.outcome, Outcome::Solved);
+        let got = b.solve(&settings).unwrap(); // reuses it with b's data
+        assert_eq!(got.status, Status::Solved);
         assert_eq!(got.iterations, want.iterations);
         assert_eq!(got.x, want.x, "bit for bit");
         assert_eq!(got.z, want.z);
+        // s* = (1 + shift)/2
+        assert!((got.x[2] - 0.75).abs() < 1e-8);
         assert!(SOLVERS.with(|c| c.borrow().len()) >= 1);
+    }
+
+    #[test]
+    fn infeasible_is_a_result_and_careful_agrees_with_fast() {
+        let settings = SolverSettings::default();
+        let mut p = Program::new(1);
+        p.nonneg([(0, 1.0)], -2.0); // x ≥ 2
+        p.nonneg([(0, -1.0)], 1.0); // x ≤ 1
+        assert_eq!(p.solve(&settings).unwrap().status, Status::Infeasible);
+        let fast = toy(0.0).solve_with(&settings, Attempt::Fast).unwrap();
+        let careful = toy(0.0).solve_with(&settings, Attempt::Careful).unwrap();
+        assert!((fast.x[2] - careful.x[2]).abs() < 1e-8);
     }
 }

@@ -45,7 +45,7 @@ pub fn min_on_sphere(
 /// The search as a resumable state, so that another method can run beside it and offer
 /// what it finds ([`SphereSearch::offer`]).
 pub struct SphereSearch {
-    search: Search,
+    state: Incumbent,
     heap: BinaryHeap<Cell>,
     /// The least bound among cells already finished (their bound meets the tolerance). The
     /// target only falls as `upper` falls, so a finished cell stays finished.
@@ -62,7 +62,7 @@ impl SphereSearch {
         h: &mut impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
     ) -> SphereSearch {
         assert!((2..=MAX_DIM).contains(&p), "wrench dimension {p}");
-        let mut search = Search {
+        let mut state = Incumbent {
             p,
             upper: f64::INFINITY,
             argmin: vec![0.0; p],
@@ -83,12 +83,12 @@ impl SphereSearch {
                     w: [0.0; MAX_DIM],
                     anchor_round: 0,
                 };
-                search.evaluate(h, &mut cell, None);
+                state.evaluate(h, &mut cell, None);
                 heap.push(cell);
             }
         }
         SphereSearch {
-            search,
+            state,
             heap,
             finished: f64::INFINITY,
             anchor_round: 0,
@@ -98,22 +98,22 @@ impl SphereSearch {
     /// Another method's least value with its direction, and a point of the set that every
     /// cell may use for its bound (e.g. the foot of an inner polytope's nearest facet).
     pub fn offer(&mut self, upper: f64, argmin: &[f64], anchor: Option<[f64; MAX_DIM]>) {
-        if upper < self.search.upper {
-            self.search.upper = upper;
-            self.search.argmin = argmin.to_vec();
+        if upper < self.state.upper {
+            self.state.upper = upper;
+            self.state.argmin = argmin.to_vec();
         }
         // A new anchor makes waiting cells worth bounding again; the same one does not.
-        if let Some(a) = anchor.filter(|a| self.search.anchor != Some(*a)) {
+        if let Some(a) = anchor.filter(|a| self.state.anchor != Some(*a)) {
             let reach = a.iter().map(|v| v.abs()).sum();
-            self.search.reach = self.search.reach.max(reach);
-            self.search.anchor = Some(a);
+            self.state.reach = self.state.reach.max(reach);
+            self.state.anchor = Some(a);
             self.anchor_round += 1;
         }
     }
 
     /// Queries made so far.
     pub fn queries(&self) -> usize {
-        self.search.queries
+        self.state.queries
     }
 
     /// Splits cells until the tolerance is met or `max_queries` queries have been made in
@@ -123,9 +123,9 @@ impl SphereSearch {
         h: &mut impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
         max_queries: usize,
     ) -> bool {
-        let p = self.search.p;
+        let p = self.state.p;
         while let Some(mut cell) = self.heap.pop() {
-            if cell.lower >= self.search.target() {
+            if cell.lower >= self.state.target() {
                 self.finished = self.finished.min(cell.lower);
                 continue;
             }
@@ -133,13 +133,13 @@ impl SphereSearch {
                 // Bound it with the newest anchor before paying for a split.
                 cell.anchor_round = self.anchor_round;
                 let before = cell.lower;
-                self.search.anchor_bound(&mut cell);
+                self.state.anchor_bound(&mut cell);
                 if cell.lower > before {
                     self.heap.push(cell);
                     continue;
                 }
             }
-            if self.search.queries + 2 > max_queries {
+            if self.state.queries + 2 > max_queries {
                 self.heap.push(cell);
                 return false;
             }
@@ -151,8 +151,8 @@ impl SphereSearch {
             right.lo[j] = mid;
             for mut child in [left, right] {
                 child.anchor_round = self.anchor_round;
-                self.search.evaluate(h, &mut child, Some(&cell.w));
-                if child.lower >= self.search.target() {
+                self.state.evaluate(h, &mut child, Some(&cell.w));
+                if child.lower >= self.state.target() {
                     self.finished = self.finished.min(child.lower);
                 } else {
                     self.heap.push(child);
@@ -165,12 +165,12 @@ impl SphereSearch {
     /// The current bracket.
     pub fn bracket(&self) -> Bracket {
         let waiting = self.heap.peek().map_or(f64::INFINITY, |c| c.lower);
-        let lower = waiting.min(self.finished) - 1e-13 * self.search.reach;
+        let lower = waiting.min(self.finished) - 1e-13 * self.state.reach;
         Bracket {
-            lower: lower.min(self.search.upper),
-            upper: self.search.upper,
-            argmin: self.search.argmin.clone(),
-            queries: self.search.queries,
+            lower: lower.min(self.state.upper),
+            upper: self.state.upper,
+            argmin: self.state.argmin.clone(),
+            queries: self.state.queries,
         }
     }
 }
@@ -302,7 +302,7 @@ fn mean(a: &[f64; MAX_DIM], b: &[f64; MAX_DIM]) -> [f64; MAX_DIM] {
 }
 
 /// The search's running state: the least query so far.
-struct Search {
+struct Incumbent {
     p: usize,
     upper: f64,
     argmin: Vec<f64>,
@@ -314,7 +314,7 @@ struct Search {
     anchor: Option<[f64; MAX_DIM]>,
 }
 
-impl Search {
+impl Incumbent {
     /// Bounds at or above this already meet the tolerance.
     fn target(&self) -> f64 {
         self.upper * (1.0 - self.tol)

@@ -1,51 +1,88 @@
-//! The report formats of `grasp check`, one type each behind [`Format`]. Streaming formats
-//! write per file; JUnit collects and writes at the end.
+//! The report formats of `grasp check`, one reporter each behind [`Reporter`], chosen by
+//! [`Format`]. Streaming formats write per file; JUnit collects and writes at the end.
+//! Human-readable formats escape every echoed value ([`crate::text`]).
 
 use std::io::{self, Write};
 
-use super::{FileResult, Outcome, Summary};
+use serde::Serialize;
+
+use super::{Checked, FileResult, Outcome, Summary};
+use crate::report::{ErrorRecord, Report};
+use crate::text::{escape, xml_attr, xml_text};
+
+/// The formats `--format` names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// A line per file, then `N passed, M failed`.
+    Brief,
+    /// JUnit XML, one testcase per file.
+    Junit,
+    /// GitHub Actions workflow commands.
+    Github,
+    /// The analyze records with an `expect` object added (JSON Lines).
+    Json,
+}
+
+impl Format {
+    pub fn reporter(self) -> Box<dyn Reporter> {
+        match self {
+            Format::Brief => Box::new(Brief),
+            Format::Junit => Box::<Junit>::default(),
+            Format::Github => Box::new(Github),
+            Format::Json => Box::new(JsonLines),
+        }
+    }
+
+    /// Whether the report itself shows bad files in human words (otherwise they also go to
+    /// stderr as `error: …` lines).
+    pub fn shows_errors(self) -> bool {
+        self == Format::Brief
+    }
+
+    /// Whether the report prints the whole `quality` object (so ε_L∞ is worth computing).
+    pub fn prints_quality(self) -> bool {
+        self == Format::Json
+    }
+}
 
 /// A report format: told of every file in order, then of the totals.
-pub trait Format {
+pub trait Reporter {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()>;
-    fn finish(&mut self, summary: &Summary, out: &mut dyn Write) -> io::Result<()>;
-}
 
-/// The format named on the command line.
-pub fn by_name(name: &str) -> Option<Box<dyn Format>> {
-    match name {
-        "brief" => Some(Box::new(Brief)),
-        "junit" => Some(Box::new(Junit::default())),
-        "github" => Some(Box::new(Github)),
-        "json" => Some(Box::new(JsonLines)),
-        _ => None,
+    fn finish(&mut self, _summary: &Summary, _out: &mut dyn Write) -> io::Result<()> {
+        Ok(())
     }
 }
 
-fn error_place(r: &FileResult) -> String {
-    match &r.outcome {
-        Outcome::Error(e) => match (e.error.line, e.error.column) {
-            (Some(l), Some(c)) => format!("{}:{l}:{c}", r.path),
-            (Some(l), None) => format!("{}:{l}", r.path),
-            _ => r.path.clone(),
-        },
-        _ => r.path.clone(),
-    }
+/// `PATH:LINE:COL` of a bad file, or the path.
+fn place(r: &FileResult) -> String {
+    r.error_record()
+        .map_or_else(|| r.source.clone(), |e| e.place())
 }
 
 /// `ok PATH`, `FAIL PATH: …`, `ERROR PATH:L:C: …`, then `N passed, M failed[, K errors]`.
 pub struct Brief;
 
-impl Format for Brief {
+impl Reporter for Brief {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()> {
         match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => {
-                writeln!(out, "ok {}", r.path)
+                writeln!(out, "ok {}", escape(&r.source))
             }
-            Outcome::Checked { failures, .. } => {
-                writeln!(out, "FAIL {}: {}", r.path, failures.join("; "))
+            Outcome::Checked { failures, .. } => writeln!(
+                out,
+                "FAIL {}: {}",
+                escape(&r.source),
+                escape(&failures.join("; "))
+            ),
+            Outcome::Error(e) => {
+                writeln!(
+                    out,
+                    "ERROR {}: {}",
+                    escape(&place(r)),
+                    escape(&e.to_string())
+                )
             }
-            Outcome::Error(e) => writeln!(out, "ERROR {}: {}", error_place(r), e.error.message),
         }
     }
 
@@ -58,68 +95,82 @@ impl Format for Brief {
 /// file (the line of `[expect]` for failures, of the error for bad files).
 pub struct Github;
 
+/// A workflow command's message: `%`, CR and LF encoded as GitHub documents, and other
+/// control characters escaped so that nothing starts a new command.
 fn gh_data(s: &str) -> String {
-    s.replace('%', "%25")
-        .replace('\r', "%0D")
-        .replace('\n', "%0A")
+    escape(
+        &s.replace('%', "%25")
+            .replace('\r', "%0D")
+            .replace('\n', "%0A"),
+    )
+    .into_owned()
 }
 
 fn gh_property(s: &str) -> String {
     gh_data(s).replace(':', "%3A").replace(',', "%2C")
 }
 
-impl Format for Github {
+impl Reporter for Github {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()> {
         let (line, message) = match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => return Ok(()),
-            Outcome::Checked {
-                failures,
-                expect_line,
-                ..
-            } => (expect_line.unwrap_or(1), failures.join("; ")),
-            Outcome::Error(e) => (e.error.line.unwrap_or(1), e.error.message.clone()),
+            Outcome::Checked { failures, .. } => {
+                (r.expect_line().unwrap_or(1), failures.join("; "))
+            }
+            Outcome::Error(e) => (
+                e.as_input().and_then(|i| i.line).unwrap_or(1),
+                e.to_string(),
+            ),
         };
         writeln!(
             out,
             "::error file={},line={line}::{}",
-            gh_property(&r.path),
+            gh_property(&r.source),
             gh_data(&message)
         )
     }
-
-    fn finish(&mut self, _: &Summary, _: &mut dyn Write) -> io::Result<()> {
-        Ok(())
-    }
 }
 
-/// The analyze records, each with an `expect` object added, as JSON Lines. Bad files give
+/// The analyze records, each with an `expect` object added, as JSON Lines; bad files give
 /// analyze's error record.
 pub struct JsonLines;
 
-impl Format for JsonLines {
+#[derive(Serialize)]
+struct CheckRecord<'a> {
+    #[serde(flatten)]
+    report: Report<'a>,
+    expect: ExpectRecord<'a>,
+}
+
+#[derive(Serialize)]
+struct ExpectRecord<'a> {
+    passed: bool,
+    failures: &'a [String],
+    checked: &'a Checked,
+}
+
+impl Reporter for JsonLines {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()> {
-        let value = match &r.outcome {
+        match &r.outcome {
             Outcome::Checked {
-                report,
+                grasp,
+                analysis,
                 failures,
                 checked,
-                ..
             } => {
-                let mut v = serde_json::to_value(report).map_err(io::Error::other)?;
-                v["expect"] = serde_json::json!({
-                    "passed": failures.is_empty(),
-                    "failures": failures,
-                    "checked": checked,
-                });
-                v
+                let record = CheckRecord {
+                    report: Report::new(&r.source, grasp, analysis),
+                    expect: ExpectRecord {
+                        passed: failures.is_empty(),
+                        failures,
+                        checked,
+                    },
+                };
+                serde_json::to_writer(&mut *out, &record)?;
             }
-            Outcome::Error(e) => serde_json::to_value(e).map_err(io::Error::other)?,
-        };
-        writeln!(out, "{value}")
-    }
-
-    fn finish(&mut self, _: &Summary, _: &mut dyn Write) -> io::Result<()> {
-        Ok(())
+            Outcome::Error(e) => serde_json::to_writer(&mut *out, &ErrorRecord::new(&r.source, e))?,
+        }
+        writeln!(out)
     }
 }
 
@@ -129,42 +180,22 @@ pub struct Junit {
     cases: Vec<String>,
 }
 
-fn xml(s: &str) -> String {
-    let mut o = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => o.push_str("&amp;"),
-            '<' => o.push_str("&lt;"),
-            '>' => o.push_str("&gt;"),
-            '"' => o.push_str("&quot;"),
-            '\'' => o.push_str("&apos;"),
-            // characters XML 1.0 cannot carry
-            c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => o.push('\u{FFFD}'),
-            c => o.push(c),
-        }
-    }
-    o
-}
-
-impl Format for Junit {
+impl Reporter for Junit {
     fn file(&mut self, r: &FileResult, _: &mut dyn Write) -> io::Result<()> {
-        let name = xml(&r.path);
+        let name = xml_attr(&r.source);
         let body = match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => String::new(),
-            Outcome::Checked { failures, .. } => {
-                let m = xml(&failures.join("; "));
-                format!(
-                    "\n      <failure message=\"{m}\" type=\"expectation\">{}</failure>\n    ",
-                    xml(&failures.join("\n"))
-                )
-            }
-            Outcome::Error(e) => {
-                let m = xml(&e.error.message);
-                format!(
-                    "\n      <error message=\"{m}\" type=\"input\">{}</error>\n    ",
-                    xml(&error_place(r))
-                )
-            }
+            Outcome::Checked { failures, .. } => format!(
+                "\n      <failure message=\"{}\" type=\"expectation\">{}</failure>\n    ",
+                xml_attr(&failures.join("; ")),
+                xml_text(&failures.join("\n"))
+            ),
+            Outcome::Error(e) => format!(
+                "\n      <error message=\"{}\" type=\"{}\">{}</error>\n    ",
+                xml_attr(&e.to_string()),
+                e.kind().as_str(),
+                xml_text(&place(r))
+            ),
         };
         self.cases.push(format!(
             "    <testcase classname=\"grasp check\" name=\"{name}\" file=\"{name}\">{body}</testcase>\n"
@@ -194,12 +225,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn escaping() {
-        assert_eq!(
-            xml("a<b & \"c\"\u{1}"),
-            "a&lt;b &amp; &quot;c&quot;\u{FFFD}"
-        );
+    fn github_escaping() {
         assert_eq!(gh_property("a,b:c%"), "a%2Cb%3Ac%25");
-        assert_eq!(gh_data("x\ny"), "x%0Ay");
+        assert_eq!(gh_data("x\ny\u{1b}"), "x%0Ay\\u001b");
     }
 }

@@ -1,41 +1,56 @@
 //! `grasp check`: compare each file's analysis with the `[expect]` table written in it.
 //!
-//! The library decides pass / fail / error per file ([`check_file`]); the formats
-//! ([`format`]) print results, and [`Summary`] counts them and picks the exit status.
+//! [`run`] is the whole batch: it analyses the entries in parallel, compares each with its
+//! expectations ([`compare`]), hands the results in sorted order to the chosen format's
+//! reporter ([`format`]), and counts them into a [`Summary`], which decides the exit status.
 
 pub mod format;
 
-use std::path::{Path, PathBuf};
+use std::io::{self, Write};
 
 use serde::Serialize;
 
-use crate::model::Expect;
-use crate::report::{ErrorRecord, Record, Report};
-use crate::{analyze, input, InputError, Options};
+use crate::batch::{self, Entry, Source};
+use crate::error::Error;
+use crate::model::Grasp;
+use crate::report::ErrorRecord;
+use crate::settings::{QualityRequest, Settings};
+use crate::text::{num, vector};
+use crate::{Analysis, Options};
+
+pub use crate::batch::ExitStatus;
+pub use format::Format;
+
+/// How `grasp check` analyses.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CheckOptions {
+    pub settings: Settings,
+    /// The quality computed for files that expect `min_epsilon`.
+    pub quality: QualityRequest,
+}
 
 /// What became of one file.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct FileResult {
-    pub path: String,
+    pub source: String,
     pub outcome: Outcome,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub enum Outcome {
     /// Analysed; `failures` lists every expectation not met (empty: passed).
     Checked {
-        report: Box<Report>,
+        grasp: Box<Grasp>,
+        analysis: Box<Analysis>,
         failures: Vec<String>,
         checked: Checked,
-        /// 1-based line of the `[expect]` table, when the file has one.
-        expect_line: Option<usize>,
     },
     /// The file could not be read or analysed.
-    Error(ErrorRecord),
+    Error(Error),
 }
 
 /// The expectations that were checked (after defaults), for the JSON format.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Checked {
     pub force_closure: Option<bool>,
     pub rank: Option<usize>,
@@ -45,104 +60,62 @@ pub struct Checked {
 }
 
 impl FileResult {
+    /// Read, load, analyse and compare one input.
+    pub fn check(source: &Source, options: &CheckOptions) -> FileResult {
+        let analysed = source
+            .read()
+            .and_then(|bytes| crate::load(&bytes, &options.settings))
+            .and_then(|grasp| {
+                let analysis_options = Options {
+                    settings: options.settings.clone(),
+                    quality: grasp.expect.min_epsilon.map(|_| options.quality),
+                };
+                crate::analyze(&grasp, &analysis_options).map(|a| (grasp, a))
+            });
+        let outcome = match analysed {
+            Ok((grasp, analysis)) => {
+                let (failures, checked) = compare(&grasp, &analysis);
+                Outcome::Checked {
+                    grasp: Box::new(grasp),
+                    analysis: Box::new(analysis),
+                    failures,
+                    checked,
+                }
+            }
+            Err(e) => Outcome::Error(e),
+        };
+        FileResult {
+            source: source.display(),
+            outcome,
+        }
+    }
+
     pub fn passed(&self) -> bool {
         matches!(&self.outcome, Outcome::Checked { failures, .. } if failures.is_empty())
     }
-}
 
-/// Every `*.toml` below the given paths (files are taken as given), sorted and deduplicated.
-/// Paths that do not exist come back as errors.
-pub fn collect(paths: &[String]) -> (Vec<String>, Vec<FileResult>) {
-    let mut files = Vec::new();
-    let mut missing = Vec::new();
-    for p in paths {
-        let path = Path::new(p);
-        match std::fs::metadata(path) {
-            Ok(m) if m.is_dir() => walk(path, &mut files),
-            Ok(_) => files.push(path.to_path_buf()),
-            Err(e) => missing.push(FileResult {
-                path: p.clone(),
-                outcome: Outcome::Error(ErrorRecord::new(
-                    p,
-                    &InputError::new(format!("cannot read: {e}")),
-                )),
-            }),
+    /// The error record, for a file that could not be analysed.
+    pub fn error_record(&self) -> Option<ErrorRecord<'_>> {
+        match &self.outcome {
+            Outcome::Error(e) => Some(ErrorRecord::new(&self.source, e)),
+            Outcome::Checked { .. } => None,
         }
     }
-    let mut files: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
-    files.sort();
-    files.dedup();
-    (files, missing)
-}
 
-fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        // Symbolic links to directories are not followed (no cycles).
-        let Ok(kind) = entry.file_type() else {
-            continue;
-        };
-        if kind.is_dir() {
-            walk(&path, out);
-        } else if path.extension().is_some_and(|e| e == "toml") {
-            out.push(path);
+    /// The 1-based line of the file's `[expect]` table, when it has one.
+    pub fn expect_line(&self) -> Option<usize> {
+        match &self.outcome {
+            Outcome::Checked { grasp, .. } => grasp.expect.line,
+            Outcome::Error(_) => None,
         }
-    }
-}
-
-/// Analyse one file and compare it with its expectations.
-pub fn check_file(path: &str, bytes: &[u8], options: &Options) -> FileResult {
-    let error = |e: InputError| FileResult {
-        path: path.to_string(),
-        outcome: Outcome::Error(ErrorRecord::new(path, &e)),
-    };
-    let text = match std::str::from_utf8(bytes) {
-        Ok(t) => t,
-        Err(_) => {
-            return match crate::analyze_bytes(path, bytes, options).record {
-                Record::Error(e) => FileResult {
-                    path: path.to_string(),
-                    outcome: Outcome::Error(e),
-                },
-                Record::Report(_) => unreachable!("non-UTF-8 input is an error"),
-            }
-        }
-    };
-    let grasp = match input::parse_grasp(text, &options.settings) {
-        Ok(g) => g,
-        Err(e) => return error(e),
-    };
-    let expect = &grasp.expect;
-    if expect.holds.is_some() && grasp.loads.is_empty() {
-        let mut e = InputError::at_key("expect.holds", None, "needs at least one [[load]] to hold");
-        e.line = expect.line;
-        return error(e);
-    }
-    let mut options = options.clone();
-    options.quality |= expect.min_epsilon.is_some();
-    match analyze(path, &grasp, &options) {
-        Ok(report) => {
-            let (failures, checked) = compare(expect, &report);
-            FileResult {
-                path: path.to_string(),
-                outcome: Outcome::Checked {
-                    report: Box::new(report),
-                    failures,
-                    checked,
-                    expect_line: expect.line,
-                },
-            }
-        }
-        Err(message) => error(InputError::new(format!("analysis failed: {message}"))),
     }
 }
 
 /// Every expectation not met, as "expected X, got Y (why)". Without `[expect]` a grasp is
 /// expected to be force-closure.
-pub fn compare(expect: &Expect, r: &Report) -> (Vec<String>, Checked) {
+pub fn compare(grasp: &Grasp, a: &Analysis) -> (Vec<String>, Checked) {
+    use crate::closure::{Reason, Verdict};
+    let expect = &grasp.expect;
     let mut checked = Checked {
         force_closure: expect.force_closure,
         rank: expect.rank,
@@ -153,39 +126,45 @@ pub fn compare(expect: &Expect, r: &Report) -> (Vec<String>, Checked) {
     if !expect.present {
         checked.force_closure = Some(true);
     }
+    let p = a.map.wrench_dim();
+    let closed = a.closure.force_closure();
     let mut failures = Vec::new();
     if let Some(want) = checked.force_closure {
-        if want != r.force_closure {
-            let why = if r.force_closure {
-                format!("margin {}", num(r.closure.margin.unwrap_or(0.0)))
-            } else {
-                let mut parts = Vec::new();
-                if r.rank < r.wrench_dim {
-                    parts.push(format!("rank {} < {}", r.rank, r.wrench_dim));
-                } else {
-                    match r.closure.margin {
-                        Some(m) => parts.push(format!("margin {} ≤ 0", num(m))),
-                        None => parts.push("no internal force".to_string()),
+        if want != closed {
+            let why = match &a.closure.verdict {
+                Verdict::Closed { .. } => {
+                    format!("margin {}", num(a.closure.margin.unwrap_or(0.0)))
+                }
+                Verdict::Open {
+                    reason,
+                    unresisted_wrench,
+                } => {
+                    let mut parts = vec![match (reason, a.closure.margin) {
+                        (Reason::RankDeficient, _) => format!("rank {} < {p}", a.rank.rank),
+                        (Reason::WithinTolerance, Some(m)) => {
+                            format!("margin {} is within the tolerance band", num(m))
+                        }
+                        (_, Some(m)) => format!("margin {} < 0", num(m)),
+                        (_, None) => "no internal force".to_string(),
+                    }];
+                    if let Some(w) = unresisted_wrench {
+                        parts.push(format!("unresisted wrench {}", vector(w)));
                     }
+                    parts.join("; ")
                 }
-                if let Some(w) = &r.closure.unresisted_wrench {
-                    parts.push(format!("unresisted wrench {}", vector(w)));
-                }
-                parts.join("; ")
             };
             failures.push(format!(
-                "expected force_closure = {want}, got {} ({why})",
-                r.force_closure
+                "expected force_closure = {want}, got {closed} ({why})"
             ));
         }
     }
     if let Some(want) = checked.rank {
-        if want != r.rank {
-            failures.push(format!("expected rank = {want}, got {}", r.rank));
+        if want != a.rank.rank {
+            failures.push(format!("expected rank = {want}, got {}", a.rank.rank));
         }
     }
     if let Some(want) = checked.min_margin {
-        match r.closure.margin {
+        match a.closure.margin {
             Some(m) if m >= want => {}
             Some(m) => failures.push(format!("expected margin ≥ {}, got {}", num(want), num(m))),
             None => failures.push(format!(
@@ -194,7 +173,7 @@ pub fn compare(expect: &Expect, r: &Report) -> (Vec<String>, Checked) {
             )),
         }
     }
-    if let (Some(want), Some(q)) = (checked.min_epsilon, &r.quality) {
+    if let (Some(want), Some(q)) = (checked.min_epsilon, &a.quality) {
         let lower = q.epsilon_l1.lower;
         if lower < want {
             failures.push(format!(
@@ -206,12 +185,12 @@ pub fn compare(expect: &Expect, r: &Report) -> (Vec<String>, Checked) {
         }
     }
     if let Some(want) = checked.holds {
-        let dropped: Vec<String> = r
+        let dropped: Vec<String> = a
             .loads
             .iter()
             .enumerate()
-            .filter(|(_, l)| !l.holds)
-            .map(|(i, l)| match &l.name {
+            .filter(|(_, l)| !l.holds())
+            .map(|(i, _)| match &grasp.loads[i].name {
                 Some(n) => format!("\"{n}\""),
                 None => format!("load[{i}]"),
             })
@@ -228,39 +207,7 @@ pub fn compare(expect: &Expect, r: &Report) -> (Vec<String>, Checked) {
     (failures, checked)
 }
 
-/// A number for messages: at most 6 significant digits, no trailing zeros, no "-0".
-pub fn num(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return if x.is_finite() {
-            "0".into()
-        } else {
-            x.to_string()
-        };
-    }
-    let digits = (6 - 1 - x.abs().log10().floor() as i32).clamp(0, 12) as usize;
-    let s = format!("{x:.digits$}");
-    let s = if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    };
-    if s == "-0" {
-        "0".into()
-    } else {
-        s
-    }
-}
-
-fn vector(v: &[f64]) -> String {
-    let rounded: Vec<String> = v
-        .iter()
-        .map(|&x| num(if x.abs() < 5e-7 { 0.0 } else { x }))
-        .collect();
-    format!("[{}]", rounded.join(", "))
-}
-
-/// Counts results and decides the exit status: 0 all passed, 1 some expectation failed,
-/// 2 some file was bad.
+/// Counts results and decides the exit status.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Summary {
     pub passed: usize,
@@ -277,13 +224,13 @@ impl Summary {
         }
     }
 
-    pub fn exit_code(&self) -> u8 {
+    pub fn exit_status(&self) -> ExitStatus {
         if self.errors > 0 {
-            2
+            ExitStatus::Error
         } else if self.failed > 0 {
-            1
+            ExitStatus::Failed
         } else {
-            0
+            ExitStatus::Success
         }
     }
 
@@ -297,17 +244,48 @@ impl Summary {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn numbers_for_messages() {
-        assert_eq!(num(1.0), "1");
-        assert_eq!(num(-0.0), "0");
-        assert_eq!(num(0.123456789), "0.123457");
-        assert_eq!(num(1234.5678), "1234.57");
-        assert_eq!(num(-2.5e-9), "-0.0000000025");
-        assert_eq!(vector(&[0.0, -1e-12, 1.0]), "[0, 0, 1]");
-    }
+/// Check every entry (sorted by path, each once), report each to `format`'s reporter on
+/// `out` (errors also on `err` for the formats that do not show them), and return the
+/// counts. `progress` is told how many files are done after each chunk.
+pub fn run(
+    entries: Vec<Entry>,
+    options: &CheckOptions,
+    format: Format,
+    pool: &rayon::ThreadPool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+    progress: &mut dyn FnMut(usize),
+) -> io::Result<Summary> {
+    let mut entries = entries;
+    entries.sort_by(|a, b| a.source().cmp(b.source()));
+    entries.dedup_by(|a, b| matches!((&*a, &*b), (Entry::Input(x), Entry::Input(y)) if x == y));
+    let mut reporter = format.reporter();
+    let mut summary = Summary::default();
+    let mut done = 0;
+    batch::for_each_ordered(
+        pool,
+        entries,
+        256,
+        |entry| match entry {
+            Entry::Input(source) => FileResult::check(&source, options),
+            Entry::Unreadable(source, error) => FileResult {
+                source: source.display(),
+                outcome: Outcome::Error(error),
+            },
+        },
+        |r| -> io::Result<()> {
+            summary.add(&r);
+            if let (Some(e), false) = (r.error_record(), format.shows_errors()) {
+                writeln!(err, "{}", e.human())?;
+            }
+            reporter.file(&r, out)?;
+            done += 1;
+            if done % 256 == 0 {
+                progress(done);
+            }
+            Ok(())
+        },
+    )?;
+    reporter.finish(&summary, out)?;
+    Ok(summary)
 }

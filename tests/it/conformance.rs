@@ -2,9 +2,7 @@
 //! computed independently of `grasp` (dense SVD, a general conic modelling tool, convex
 //! hulls of finely linearised cones).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde::Deserialize;
 use std::path::PathBuf;
 
@@ -15,6 +13,7 @@ struct Expected {
     rank: usize,
     force_closure: bool,
     margin: Option<f64>,
+    singular_values_intrinsic: Vec<f64>,
     singular_values_scaled: Vec<f64>,
     characteristic_length: f64,
     grasp_map: Vec<Vec<f64>>,
@@ -61,13 +60,14 @@ fn grasp_map_rank_and_verdict() {
                 assert!((a - b).abs() < 1e-9, "{}: G entry {a} vs {b}", e.case);
             }
         }
+        // The top-level singular values are G_c's (theory §3).
         assert_eq!(
             rec.singular_values.len(),
-            e.singular_values_scaled.len(),
+            e.singular_values_intrinsic.len(),
             "{}",
             e.case
         );
-        for (a, b) in rec.singular_values.iter().zip(&e.singular_values_scaled) {
+        for (a, b) in rec.singular_values.iter().zip(&e.singular_values_intrinsic) {
             assert!((a - b).abs() < 1e-9, "{}: σ {a} vs {b}", e.case);
         }
     }
@@ -117,14 +117,13 @@ fn load_peak_normal_forces() {
 
 #[test]
 fn quality_brackets_overlap_the_reference() {
-    let mut options = options();
-    options.quality = true;
+    let options = with_quality();
     for (e, toml) in cases() {
         let rec = analyze_with(&toml, &options);
         let q = rec.quality.expect("quality requested");
         for (name, got, want) in [
             ("L1", &q.epsilon_l1, e.epsilon_l1),
-            ("Linf", &q.epsilon_linf, e.epsilon_linf),
+            ("Linf", q.epsilon_linf.as_ref().unwrap(), e.epsilon_linf),
         ] {
             // Both are proven brackets of the same exact value, so they must intersect.
             let tol = 1e-7;
@@ -139,6 +138,21 @@ fn quality_brackets_overlap_the_reference() {
             );
             assert!(got.lower <= got.value && got.value <= got.upper);
         }
+        // σ_min, isotropy and volume come from G_L's singular values (theory §3, §5).
+        let s = &e.singular_values_scaled;
+        let p = rec.wrench_dim;
+        let (smin, volume) = if s.len() < p {
+            (0.0, 0.0)
+        } else {
+            (s[p - 1], s[..p].iter().product())
+        };
+        assert!((q.min_singular_value - smin).abs() < 1e-9, "{}", e.case);
+        assert!((q.isotropy - smin / s[0]).abs() < 1e-9, "{}", e.case);
+        assert!(
+            (q.ellipsoid_volume - volume).abs() < 1e-9 * (1.0 + volume),
+            "{}",
+            e.case
+        );
     }
 }
 
@@ -153,6 +167,7 @@ fn bad_files_are_refused_naming_the_key() {
     ] {
         let text = std::fs::read_to_string(dir().join("bad").join(file)).unwrap();
         let err = analyze_err(&text);
+        assert_eq!(err.error.kind, "input", "{file}");
         assert_eq!(
             err.error.key.as_deref(),
             key,

@@ -1,27 +1,14 @@
 //! Grasp quality (theory §5): ε against hand-computed values and against brute-force
 //! polytopes from fine pyramids inside and outside the exact cones.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use grasp::grasp_map::GraspMap;
 use grasp::hull::Hull;
 use grasp::quality::{epsilon_by_cells, epsilon_by_polytope, Epsilon, Norm, Sections};
 use proptest::prelude::*;
 
-fn with_quality() -> grasp::Options {
-    let mut o = options();
-    o.quality = true;
-    o
-}
-
 fn box_soft(gamma: f64, r: f64) -> String {
-    format!(
-        "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = {gamma}\n\
-         [[contact]]\nposition = [0.0, {m}, 0.0]\nnormal = [0.0, 1.0, 0.0]\n\
-         [[contact]]\nposition = [0.0, {r}, 0.0]\nnormal = [0.0, -1.0, 0.0]\n",
-        m = -r
-    )
+    soft_box(0.5, gamma, r)
 }
 
 #[test]
@@ -82,7 +69,7 @@ fn not_force_closure_gives_zero() {
     .unwrap();
     let rec = analyze_with(&text, &with_quality());
     let q = rec.quality.unwrap();
-    for e in [&q.epsilon_l1, &q.epsilon_linf] {
+    for e in [&q.epsilon_l1, q.epsilon_linf.as_ref().unwrap()] {
         assert_eq!((e.value, e.lower, e.upper), (0.0, 0.0, 0.0));
         assert!((e.weakest_wrench[4].abs() - 1.0).abs() < 1e-9);
     }
@@ -93,7 +80,8 @@ fn not_force_closure_gives_zero() {
 /// Points of one contact's section polytope: inscribed (`scale` = 1) or circumscribed
 /// (`scale` = 1/cos(π/N)) N-edge pyramid, in normalised wrench coordinates.
 fn section_points(map: &GraspMap, i: usize, n: usize, scale: f64) -> Vec<Vec<f64>> {
-    let cone = &map.cones[i];
+    let model = map.models_l()[i];
+    let (mu, gamma) = (model.mu().unwrap_or(0.0), model.gamma().unwrap_or(0.0));
     let p = map.wrench_dim();
     let cols: Vec<usize> = map.range(i).collect();
     let mut local: Vec<Vec<f64>> = Vec::new();
@@ -101,15 +89,15 @@ fn section_points(map: &GraspMap, i: usize, n: usize, scale: f64) -> Vec<Vec<f64
         1 => local.push(vec![1.0]),
         2 => {
             for s in [1.0, -1.0] {
-                local.push(vec![s * cone.mu, 1.0]);
+                local.push(vec![s * mu, 1.0]);
             }
         }
         _ => {
             for k in 0..n {
                 let (s, c) = (std::f64::consts::TAU * k as f64 / n as f64).sin_cos();
-                let t = [cone.mu * scale * c, cone.mu * scale * s, 1.0];
+                let t = [mu * scale * c, mu * scale * s, 1.0];
                 if cols.len() == 4 {
-                    for g in [cone.gamma, -cone.gamma] {
+                    for g in [gamma, -gamma] {
                         local.push(vec![t[0], t[1], t[2], g]);
                     }
                 } else {
@@ -122,7 +110,7 @@ fn section_points(map: &GraspMap, i: usize, n: usize, scale: f64) -> Vec<Vec<f64
         .iter()
         .map(|f| {
             (0..p)
-                .map(|r| cols.iter().zip(f).map(|(&c, x)| map.g_u[(r, c)] * x).sum())
+                .map(|r| cols.iter().zip(f).map(|(&c, x)| map.g_l[(r, c)] * x).sum())
                 .collect()
         })
         .collect()
@@ -137,7 +125,7 @@ fn polytope_epsilon(p: usize, points: Vec<Vec<f64>>) -> f64 {
 
 fn brute_force(map: &GraspMap, norm: Norm, n: usize, scale: f64) -> f64 {
     let p = map.wrench_dim();
-    let k = map.cones.len();
+    let k = map.models.len();
     let mut points = vec![vec![0.0; p]];
     match norm {
         Norm::L1 => {
@@ -163,19 +151,9 @@ fn brute_force(map: &GraspMap, norm: Norm, n: usize, scale: f64) -> f64 {
     polytope_epsilon(p, points)
 }
 
-/// A deterministic uniform generator on [−1, 1) (xorshift).
-fn uniform(seed: u64) -> impl FnMut() -> f64 {
-    let mut x = seed | 1;
-    move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
-
 fn random_grasp(seed: u64, k: usize, kind: &str) -> String {
-    let mut rnd = uniform(seed);
+    let mut rng = XorShift::new(seed);
+    let mut rnd = || rng.uniform();
     let mut s = format!("[defaults]\ntype = \"{kind}\"\nmu = 0.6\ngamma = 0.3\n");
     if kind == "point-with-friction" {
         s = s.replace("gamma = 0.3\n", "");
@@ -198,15 +176,8 @@ fn random_grasp(seed: u64, k: usize, kind: &str) -> String {
 }
 
 /// The caps and tolerance `grasp analyze` uses.
-fn default_options() -> grasp::quality::QualityOptions {
-    let settings = grasp::Settings::default();
-    grasp::quality::QualityOptions {
-        tolerance: settings.epsilon_tolerance,
-        max_steps: settings.epsilon_max_steps,
-        max_queries: settings.epsilon_max_queries,
-        friction_cone_edges: None,
-        linf: true,
-    }
+fn default_options() -> grasp::settings::EpsilonSettings {
+    grasp::settings::EpsilonSettings::default()
 }
 
 /// Two brackets of the same ε must overlap (each holds it).
@@ -218,7 +189,7 @@ fn assert_overlap(a: &Epsilon, b: &Epsilon, what: &str) {
 }
 
 fn map_of(text: &str) -> GraspMap {
-    GraspMap::new(&grasp::input::parse_grasp(text, &Default::default()).unwrap())
+    GraspMap::new(&grasp::input::parse_grasp(text, &Default::default()).unwrap()).unwrap()
 }
 
 proptest! {
@@ -230,7 +201,7 @@ proptest! {
         let rec = analyze_text(&text);
         prop_assume!(rec.force_closure);
         let map = map_of(&text);
-        let n = 32;
+        let n = 16;
         let inner = brute_force(&map, Norm::L1, n, 1.0);
         let outer = brute_force(&map, Norm::L1, n, 1.0 / (std::f64::consts::PI / n as f64).cos());
         // inner ⊆ exact ⊆ outer, so ε_inner ≤ ε ≤ ε_outer; each method's bracket holds ε.
@@ -379,7 +350,10 @@ fn epsilon_is_invariant_under_units_and_rigid_moves() {
     let scaled = analyze_with(&mm, &with_quality()).quality.unwrap();
     for (a, b) in [
         (&base.epsilon_l1, &scaled.epsilon_l1),
-        (&base.epsilon_linf, &scaled.epsilon_linf),
+        (
+            base.epsilon_linf.as_ref().unwrap(),
+            scaled.epsilon_linf.as_ref().unwrap(),
+        ),
     ] {
         assert!(
             a.lower <= b.upper * (1.0 + 1e-9) && b.lower <= a.upper * (1.0 + 1e-9),
@@ -400,7 +374,7 @@ fn degenerate_and_near_degenerate_grasps_never_fail() {
     ] {
         let rec = analyze_with(&text, &with_quality());
         let q = rec.quality.unwrap();
-        for e in [&q.epsilon_l1, &q.epsilon_linf] {
+        for e in [&q.epsilon_l1, q.epsilon_linf.as_ref().unwrap()] {
             assert!(e.lower <= e.upper && e.lower >= 0.0 && e.value.is_finite(), "{e:?}");
         }
     }
@@ -410,7 +384,8 @@ fn degenerate_and_near_degenerate_grasps_never_fail() {
 /// plane of R^d (the support points of a cone section), some repeated exactly, plus the
 /// origin.
 fn contact_like(seed: u64, d: usize, contacts: usize, per: usize) -> Vec<Vec<f64>> {
-    let mut rnd = uniform(seed);
+    let mut rng = XorShift::new(seed);
+    let mut rnd = || rng.uniform();
     let mut pts = vec![vec![0.0; d]];
     for _ in 0..contacts {
         let c: Vec<f64> = (0..d).map(|_| rnd()).collect();

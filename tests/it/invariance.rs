@@ -1,21 +1,8 @@
 //! Verdicts and metrics must not change when the grasp is moved rigidly, when contacts are
 //! reordered, or when the length unit changes (theory §3, §7).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use proptest::prelude::*;
-
-#[derive(Debug, Clone)]
-struct C {
-    p: [f64; 3],
-    n: [f64; 3],
-    kind: usize,
-    mu: f64,
-    gamma: f64,
-}
-
-const KINDS: [&str; 3] = ["frictionless", "point-with-friction", "soft-finger"];
 
 fn contact() -> impl Strategy<Value = C> {
     (
@@ -43,36 +30,27 @@ fn grasp() -> impl Strategy<Value = Vec<C>> {
     prop::collection::vec(contact(), 2..7)
 }
 
-fn fmt(v: &[f64]) -> String {
-    format!(
-        "[{}]",
-        v.iter()
-            .map(|x| format!("{x:e}"))
-            .collect::<Vec<_>>()
-            .join(", ")
+/// Planar contacts (no soft fingers in the plane) on the unit circle.
+fn planar_grasp() -> impl Strategy<Value = Vec<C>> {
+    prop::collection::vec(
+        (
+            0.0..std::f64::consts::TAU,
+            -0.4f64..0.4,
+            0usize..2,
+            0.1f64..1.0,
+        )
+            .prop_map(|(phi, noise, kind, mu)| {
+                let p = [phi.cos(), phi.sin(), 0.0];
+                C {
+                    p,
+                    n: [-p[0] - noise * p[1], -p[1] + noise * p[0], 0.0],
+                    kind,
+                    mu,
+                    gamma: 0.0,
+                }
+            }),
+        2..6,
     )
-}
-
-fn toml(cs: &[C], header: &str, world: bool) -> String {
-    let mut s = header.to_string();
-    for c in cs {
-        s += &format!(
-            "[[contact]]\ntype = \"{}\"\nposition = {}\nnormal = {}\n",
-            KINDS[c.kind],
-            fmt(&c.p),
-            fmt(&c.n)
-        );
-        if c.kind > 0 {
-            s += &format!("mu = {:e}\n", c.mu);
-        }
-        if c.kind == 2 {
-            s += &format!("gamma = {:e}\n", c.gamma);
-        }
-        if world {
-            s += "frame = \"world\"\n";
-        }
-    }
-    s
 }
 
 /// Rotation matrix of a unit quaternion [w, x, y, z], written out independently of the library.
@@ -103,8 +81,13 @@ fn apply(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 }
 
 fn same_verdict(a: &Rec, b: &Rec) {
-    assert_eq!(a.rank, b.rank);
-    assert_eq!(a.force_closure, b.force_closure);
+    assert_eq!(a.rank, b.rank, "rank");
+    assert_eq!(
+        a.force_closure, b.force_closure,
+        "verdict: {:?} vs {:?}",
+        a.closure, b.closure
+    );
+    assert_eq!(a.closure.reason, b.closure.reason, "reason");
 }
 
 fn same_margin(a: &Rec, b: &Rec) {
@@ -163,7 +146,10 @@ fn same_epsilon(a: &Rec, b: &Rec) {
     let (qa, qb) = (a.quality.as_ref().unwrap(), b.quality.as_ref().unwrap());
     for (x, y) in [
         (&qa.epsilon_l1, &qb.epsilon_l1),
-        (&qa.epsilon_linf, &qb.epsilon_linf),
+        (
+            qa.epsilon_linf.as_ref().unwrap(),
+            qb.epsilon_linf.as_ref().unwrap(),
+        ),
     ] {
         let slack = 1e-9 * (1.0 + x.upper.max(y.upper));
         assert!(
@@ -171,12 +157,6 @@ fn same_epsilon(a: &Rec, b: &Rec) {
             "ε {x:?} vs {y:?}"
         );
     }
-}
-
-fn with_quality() -> grasp::Options {
-    let mut o = options();
-    o.quality = true;
-    o
 }
 
 proptest! {
@@ -222,35 +202,79 @@ proptest! {
         same_singular_values(&a, &b);
     }
 
+    /// Every length × c (γ is a length too), c from 1e-9 to 1e9: verdict, rank, margin and
+    /// singular values are unit-free (theory §3–§4, torsion as τ/L), and every certificate
+    /// checks in the new unit.
     #[test]
-    fn changing_the_length_unit(cs in grasp(), c in prop::sample::select(vec![1e-3, 0.0254, 1e3])) {
+    fn changing_the_length_unit(cs in grasp(), c in prop::sample::select(vec![1e-9, 1e-6, 1e-3, 0.0254, 1e3, 1e6, 1e9])) {
         let scaled: Vec<C> = cs.iter().map(|x| C {
             p: x.p.map(|v| v * c), gamma: x.gamma * c, ..x.clone()
         }).collect();
         let a = analyze_text(&toml(&cs, "", false));
         let b = analyze_text(&toml(&scaled, "", false));
-        same_verdict(&a, &b);
+        check_certificate(&a);
         check_certificate(&b);
-        // Theory §4 writes a soft finger's torsion limit |τ| ≤ γ f_n − s in the file's units,
-        // so only grasps without soft fingers have a margin and σ free of the unit.
-        if cs.iter().all(|x| x.kind < 2) {
-            same_margin(&a, &b);
-            same_singular_values(&a, &b);
-        }
+        same_verdict(&a, &b);
+        same_margin(&a, &b);
+        same_singular_values(&a, &b);
     }
 
+    /// The same in the plane.
     #[test]
-    fn moving_the_reference_point(cs in grasp(), t in prop::array::uniform3(-0.5f64..0.5)) {
-        // The same contacts about another object origin: G changes by an invertible wrench
-        // transform, so rank, verdict and (with G f = 0 unchanged) the margin stay.
+    fn changing_the_length_unit_in_the_plane(cs in planar_grasp(), c in prop::sample::select(vec![1e-9, 1e-3, 1e3, 1e9])) {
+        let scaled: Vec<C> = cs.iter().map(|x| C { p: x.p.map(|v| v * c), ..x.clone() }).collect();
+        let a = analyze_text(&toml(&cs, "space = \"planar\"\n", false));
+        let b = analyze_text(&toml(&scaled, "space = \"planar\"\n", false));
+        check_certificate(&b);
+        same_verdict(&a, &b);
+        same_margin(&a, &b);
+        same_singular_values(&a, &b);
+    }
+
+    /// The same contacts about an object origin up to 1e8 × the grasp's size away: G
+    /// changes by an invertible wrench transform, so rank, verdict, the intrinsic singular
+    /// values and (with L fixed, as the torsion term uses it) the margin stay, and every
+    /// certificate still checks against the far-away G.
+    #[test]
+    fn moving_the_reference_point(cs in grasp(),
+                                  dir in prop::array::uniform3(-1.0f64..1.0),
+                                  far in prop::sample::select(vec![0.5, 10.0, 1e4, 1e6, 1e8])) {
+        let n = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        prop_assume!(n > 0.1);
+        let t = dir.map(|v| v / n * far);
         let shifted: Vec<C> = cs.iter().map(|x| C {
             p: [x.p[0] + t[0], x.p[1] + t[1], x.p[2] + t[2]], ..x.clone()
         }).collect();
-        let a = analyze_text(&toml(&cs, "", false));
-        let b = analyze_text(&toml(&shifted, "", false));
+        let header = "[object]\ncharacteristic_length = 1.0\n";
+        let a = analyze_text(&toml(&cs, header, false));
+        let b = analyze_text(&toml(&shifted, header, false));
+        check_certificate(&b);
         same_verdict(&a, &b);
+        same_margin(&a, &b);
+        same_singular_values(&a, &b);
+        // Without a fixed L only the soft fingers' torsion term moves with the origin.
         if cs.iter().all(|x| x.kind < 2) {
-            same_margin(&a, &b);
+            let c = analyze_text(&toml(&shifted, "", false));
+            check_certificate(&c);
+            same_verdict(&a, &c);
+            same_margin(&a, &c);
         }
+    }
+
+    /// The same in the plane.
+    #[test]
+    fn moving_the_reference_point_in_the_plane(cs in planar_grasp(),
+                                               phi in 0.0..std::f64::consts::TAU,
+                                               far in prop::sample::select(vec![10.0, 1e4, 1e8])) {
+        let t = [far * phi.cos(), far * phi.sin()];
+        let shifted: Vec<C> = cs.iter().map(|x| C {
+            p: [x.p[0] + t[0], x.p[1] + t[1], 0.0], ..x.clone()
+        }).collect();
+        let a = analyze_text(&toml(&cs, "space = \"planar\"\n", false));
+        let b = analyze_text(&toml(&shifted, "space = \"planar\"\n", false));
+        check_certificate(&b);
+        same_verdict(&a, &b);
+        same_margin(&a, &b);
+        same_singular_values(&a, &b);
     }
 }

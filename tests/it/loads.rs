@@ -1,9 +1,7 @@
 //! Holding a load (theory §6): least peak normal force, limits, and balancing forces checked
 //! against G by the test itself.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 /// G f + w = 0 and f inside every cone and limit, checked from the report alone.
 fn check_balance(rec: &Rec, i: usize) {

@@ -1,9 +1,7 @@
 //! Every kind of bad input is refused with a message naming the key, line and column; no
 //! input, however mangled, makes the library panic.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use proptest::prelude::*;
 
 const GOOD: &str = r#"name = "box"
@@ -279,8 +277,9 @@ fn syntax_errors_carry_a_location() {
 fn empty_binary_deep_and_huge() {
     let e = analyze_err("");
     assert_eq!(e.error.key.as_deref(), Some("contact"));
-    let out = grasp::analyze_bytes("x", &[0xff, 0xfe, 0x00, 0x81], &options());
-    assert!(matches!(out.record, grasp::Record::Error(_)));
+    let e = analyze_bytes_err(&[0xff, 0xfe, 0x00, 0x81]);
+    assert_eq!(e.error.kind, "input");
+    assert!(e.error.message.contains("not UTF-8"), "{}", e.error.message);
     let deep = format!("a = {}{}", "[".repeat(100_000), "]".repeat(100_000));
     let _ = analyze_err(&deep);
     let deep_tables = format!("{}= 1", "a.".repeat(50_000));
@@ -333,12 +332,12 @@ proptest! {
 
     #[test]
     fn arbitrary_text_never_panics(text in "\\PC{0,200}") {
-        let _ = grasp::analyze_bytes("x", text.as_bytes(), &options());
+        let _ = record_json(text.as_bytes(), &options());
     }
 
     #[test]
     fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..300)) {
-        let _ = grasp::analyze_bytes("x", &bytes, &options());
+        let _ = record_json(&bytes, &options());
     }
 
     #[test]
@@ -346,7 +345,7 @@ proptest! {
         (any::<usize>(), any::<u8>(), prop::sample::select(vec!['[', ']', '=', '"', '\n', '0', '-', '.', 'e', 'n', ',', ' ', '9', 'x']),),
         1..8)) {
         let text = mutate(GOOD, &edits);
-        let _ = grasp::analyze_bytes("x", text.as_bytes(), &options());
+        let _ = record_json(text.as_bytes(), &options());
     }
 
     #[test]
@@ -370,6 +369,6 @@ proptest! {
         };
         let (s, e) = numbers[slot % numbers.len()];
         text.replace_range(s..e, x);
-        let _ = grasp::analyze_bytes("x", text.as_bytes(), &options());
+        let _ = record_json(text.as_bytes(), &options());
     }
 }

@@ -1,8 +1,6 @@
 //! Values derived by hand from the chapter (Examples 5.2 and 5.3) and theory §2–§4.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 fn box_grasp(kind: &str, r: f64) -> String {
     format!(
@@ -62,8 +60,10 @@ fn box_with_soft_fingers_example_5_2() {
     assert_matrix(&rec.grasp_map, &want, 8);
     assert_eq!(rec.rank, 6);
     assert!(rec.force_closure);
-    // Best internal force: squeeze 1/2 each; s ≤ γ f_n − |τ| on both, so s* = γ/2 = 0.1.
-    assert!((rec.closure.margin.unwrap() - 0.1).abs() < 1e-6);
+    // Best internal force: squeeze 1/2 each, no torque. Torsion counts as τ/L (theory §4):
+    // s ≤ (γ/L)·f_n = 0.2/0.5 · 1/2 = 0.2 on the torsion rows, s ≤ μ f_n = 0.25 on the
+    // friction rows, so s* = γ/(2L) = 0.2.
+    assert!((rec.closure.margin.unwrap() - 0.2).abs() < 1e-6);
     assert_eq!(rec.contacts[1].columns, vec![4, 5, 6, 7]);
     assert_eq!(rec.characteristic_length, r);
     check_certificate(&rec);

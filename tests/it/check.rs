@@ -1,12 +1,9 @@
 //! `grasp check`: every format, exit statuses, directories, ordering.
 
+use crate::common::grasp_cmd as grasp;
 use assert_cmd::Command;
 use std::fs;
 use std::path::Path;
-
-fn grasp() -> Command {
-    Command::cargo_bin("grasp").unwrap()
-}
 
 const CLOSED: &str = "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 0.2\n\
 [[contact]]\nposition = [0.0, -1.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n\

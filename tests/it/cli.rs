@@ -1,13 +1,6 @@
 //! The `grasp` command: exit statuses, JSON Lines, stdin, and help.
 
-mod common;
-
-use assert_cmd::Command;
-use common::{ErrRec, Rec};
-
-fn grasp() -> Command {
-    Command::cargo_bin("grasp").unwrap()
-}
+use crate::common::{grasp_cmd as grasp, ErrRec, Rec};
 
 fn lines(out: &[u8]) -> Vec<String> {
     String::from_utf8(out.to_vec())
@@ -33,7 +26,7 @@ fn analyze_prints_one_json_line_per_file_in_order() {
     assert_eq!(recs[0].source, PINCH);
     assert_eq!(recs[1].source, BOX);
     assert!(recs[1].force_closure && !recs[0].force_closure);
-    assert_eq!(recs[1].schema_version, 1);
+    assert_eq!(recs[1].schema_version, 2);
     assert!(out.stderr.is_empty(), "nothing on stderr for good files");
 }
 

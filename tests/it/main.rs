@@ -1,0 +1,14 @@
+//! The integration tests, in one binary (one link): values derived by hand from the chapter,
+//! the conformance cases, invariances, bad input, loads, quality, trust at every scale, and
+//! the command line.
+
+mod common;
+
+mod bad_input;
+mod check;
+mod cli;
+mod conformance;
+mod invariance;
+mod loads;
+mod quality;
+mod textbook;
