@@ -65,7 +65,7 @@ fn parts(c: &mut Criterion) {
         let text = sphere_grasp(k, "point-with-friction");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
-        let prog = margin_program(&map);
+        let (prog, _) = margin_program(&map, 1.0);
         let r = rank(&map, &settings);
         g.bench_function(BenchmarkId::new("parse", k), |b| {
             b.iter(|| grasp::input::parse_grasp(black_box(&text), &settings))

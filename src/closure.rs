@@ -109,12 +109,27 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         status: f.status,
         iterations: f.iterations,
     };
-    let program = margin_program(map);
+    // The verdict and its band use the intrinsic margin (torsion over ℓ), which does not
+    // depend on where the object origin is; theory's margin weighs torsion over L, which
+    // has the same sign, and is what is reported (a second solve only where they differ).
+    let (program, _) = margin_program(map, 1.0);
     let mut attempt = Attempt::Fast;
     loop {
         let m = solve_margin(map, &program, settings, attempt).map_err(fail)?;
         let dual_wrench = Some(to_file(&m.dual));
-        let margin = m.optimum.as_ref().map(|(s, _)| *s);
+        let intrinsic = m.optimum.as_ref().map(|(s, _)| *s);
+        let torsion = map.length / map.spread;
+        let margin = match intrinsic {
+            Some(_) if torsion != 1.0 && map.models.iter().any(|c| c.gamma().is_some()) => {
+                let (reported, factor) = margin_program(map, torsion);
+                solve_margin(map, &reported, settings, Attempt::Fast)
+                    .or_else(|_| solve_margin(map, &reported, settings, Attempt::Careful))
+                    .map_err(fail)?
+                    .optimum
+                    .map(|(s, _)| s * factor)
+            }
+            other => other,
+        };
         let verdict = match &m.optimum {
             _ if !full_rank => rank_deficient(),
             None => Verdict::Open {
@@ -122,7 +137,7 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
                 unresisted_wrench: unresisted(&m.dual, false),
             },
             Some((s, f)) if *s > settings.margin_tolerance => {
-                let f = internal_force(map, rank, f);
+                let f = internal_force(map, rank, f, snap);
                 match certificate::check_internal_force(map, &f, tol) {
                     Ok(()) => Verdict::Closed { internal_force: f },
                     Err(_) if attempt == Attempt::Fast => {
@@ -168,7 +183,7 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
 
 /// The maximising internal force in file units, with its balance residual removed: the
 /// least-norm correction onto G_c f = 0, then Σ f_normal = 1 again.
-fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64]) -> Vec<f64> {
+fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64], snap: f64) -> Vec<f64> {
     let p = map.wrench_dim();
     let r: Vec<f64> = (0..p)
         .map(|row| (0..f.len()).map(|j| map.g_c[(row, j)] * f[j]).sum())
@@ -179,6 +194,11 @@ fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64]) -> Vec<f64> {
     if total > 0.0 {
         f.iter_mut().for_each(|x| *x /= total);
     }
+    // Entries at rounding level of the largest are exact zeros (the check runs after).
+    let big = f.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    f.iter_mut()
+        .filter(|x| x.abs() < snap * big)
+        .for_each(|x| *x = 0.0);
     map.intrinsic_force_to_file(&f)
 }
 
@@ -201,16 +221,21 @@ fn solve_margin(
 
 /// The margin program of theory §4 in the programs' variables (forces, torsion as τ/ℓ):
 /// maximise s subject to G_c f = 0, Σ f_normal = 1, and each cone row less s. A torsion
-/// row reads (γ/ℓ) f_n ∓ τ/ℓ ≥ (L/ℓ) s, which is theory's |τ/L| ≤ (γ/L) f_n − s.
+/// row reads (γ/ℓ) f_n ∓ τ/ℓ ≥ ρ s: with ρ = L/ℓ that is theory's |τ/L| ≤ (γ/L) f_n − s;
+/// with ρ = 1, the intrinsic margin (torsion over ℓ), which decides the verdict.
+///
+/// So that neither weight is huge (ρ reaches 1e200 for contacts 1e200 from the origin),
+/// the program maximises σ = s · max(1, ρ), with friction rows ≥ σ / max(1, ρ) and torsion
+/// rows ≥ σ · ρ / max(1, ρ); the returned factor 1 / max(1, ρ) turns its optimum into s*.
 ///
 /// Its dual gives the certificate of non-closure. With w the dual of the rows G_c f = 0
 /// and λ = s* that of the normalisation, stationarity reads G_cᵀ w = Cᵀ y − s* N with y
 /// in the dual cones, so for s* ≤ 0, w · G_c f ≥ 0 on every cone.
-pub fn margin_program(map: &GraspMap) -> Program {
+pub fn margin_program(map: &GraspMap, rho: f64) -> (Program, f64) {
     let p = map.wrench_dim();
     let m = map.columns();
     let s = m;
-    let torsion = map.length / map.spread;
+    let (slack, torsion) = (1.0 / rho.max(1.0), rho / rho.max(1.0));
     let mut prog = Program::new(m + 1);
     prog.set_cost(s, -1.0);
     for r in 0..p {
@@ -225,7 +250,7 @@ pub fn margin_program(map: &GraspMap) -> Program {
         for block in model.cone() {
             let row = |r: &crate::contact::ConeRow| {
                 let margin = match r.role {
-                    RowRole::Slack => Some(-1.0),
+                    RowRole::Slack => Some(-slack),
                     RowRole::TorsionSlack => Some(-torsion),
                     RowRole::Tail => None,
                 };
@@ -245,5 +270,5 @@ pub fn margin_program(map: &GraspMap) -> Program {
             }
         }
     }
-    prog
+    (prog, slack)
 }

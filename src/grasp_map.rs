@@ -240,11 +240,16 @@ impl GraspMap {
 
     /// A dual vector u of G_c's rows (a certificate: u · G_c f) as the wrench w of G's rows
     /// with w · G f = u · G_c f, made a unit vector (theory §4's certificates are unit).
+    /// Rounding noise of exact zeros is removed from u, whose entries are unit-free; in
+    /// file units force and torque entries differ by the length unit, so nothing is
+    /// snapped there.
     pub fn intrinsic_dual_to_file(&self, u: &[f64], snap: f64) -> Vec<f64> {
-        let (uf, ut) = self.split(u);
+        let u = vector::unit_snapped(u, snap);
+        let (uf, ut) = self.split(&u);
         let wt = ut / self.spread;
         let wf = uf - wt.cross(&self.centroid);
-        vector::unit_snapped(self.join(&wf, &wt).as_slice(), snap)
+        let w = self.join(&wf, &wt);
+        vector::try_unit(w.as_slice()).unwrap_or_else(|| w.as_slice().to_vec())
     }
 
     /// A wrench direction of G's rows (file units) in G_L's coordinates, as a unit vector:

@@ -12,3 +12,4 @@ mod invariance;
 mod loads;
 mod quality;
 mod textbook;
+mod trust;
