@@ -117,7 +117,7 @@ pub fn check_unresisted(
         return Err(Defect::NotFinite);
     }
     let norm = vector::norm(w);
-    if !((norm - 1.0).abs() <= 1e-9) {
+    if !((norm - 1.0).abs() <= tol) {
         return Err(Defect::NotUnit { norm });
     }
     let d = map.space.dim();

@@ -9,8 +9,7 @@ use crate::settings::Settings;
 use crate::socp::{Attempt, Failure, Program, Solution, Status};
 
 /// Why a grasp is not force-closure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reason {
     /// G is not onto (rank < p).
     RankDeficient,

@@ -6,11 +6,8 @@
 //! `gamma` is γ (a length) and the torsion entry is τ; the programs and quality measure
 //! torsion as τ/ℓ or τ/L (theory §3), and use the model made by [`ContactModel::per_length`].
 
-use serde::Serialize;
-
 /// Wrench space of a grasp.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Space {
     /// Wrenches (fx, fy, fz, τx, τy, τz) ∈ R⁶.
     Spatial,
@@ -58,8 +55,7 @@ impl Space {
 }
 
 /// The contact types of the file format (`type = "…"`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ContactType {
     Frictionless,
     PointWithFriction,

@@ -3,8 +3,6 @@
 
 use std::ops::Range;
 
-use serde::Serialize;
-
 /// Anything that stops one grasp from being analysed.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -17,22 +15,11 @@ pub enum Error {
 }
 
 /// The `error.kind` of an error record.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ErrorKind {
     Read,
     Input,
     Solver,
-}
-
-impl ErrorKind {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ErrorKind::Read => "read",
-            ErrorKind::Input => "input",
-            ErrorKind::Solver => "solver",
-        }
-    }
 }
 
 impl Error {

@@ -13,6 +13,8 @@
 
 use std::collections::{BinaryHeap, HashMap};
 
+use crate::settings::EpsilonSettings;
+
 /// Largest dimension supported (spatial wrenches).
 pub const MAX_DIM: usize = 6;
 
@@ -81,8 +83,15 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 impl Hull {
-    /// A hull of `points` (each of length d), or `None` when they do not span d dimensions.
+    /// A hull of `points` (each of length d), or `None` when they do not span d dimensions,
+    /// with the default coplanarity tolerance ([`crate::settings::EpsilonSettings`]).
     pub fn new(d: usize, points: Vec<Vec<f64>>) -> Option<Hull> {
+        Self::with_tolerance(d, points, EpsilonSettings::default().coplanarity)
+    }
+
+    /// [`Hull::new`] with points within `coplanarity` · (largest |point|) of a facet's plane
+    /// counting as on it.
+    pub fn with_tolerance(d: usize, points: Vec<Vec<f64>>, coplanarity: f64) -> Option<Hull> {
         if !(2..=MAX_DIM).contains(&d) {
             return None;
         }
@@ -90,7 +99,7 @@ impl Hull {
         if !(scale > 0.0 && scale.is_finite()) {
             return None;
         }
-        let eps = 1e-11 * scale;
+        let eps = coplanarity * scale;
         let simplex = Self::simplex(d, &points, eps)?;
         let interior: Vec<f64> = (0..d)
             .map(|j| simplex.iter().map(|&i| points[i][j]).sum::<f64>() / (d + 1) as f64)

@@ -16,8 +16,7 @@ use crate::socp::{Attempt, Failure, Program, Status};
 use crate::vector;
 
 /// Why a load is not held.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LoadReason {
     /// No contact forces inside the friction cones balance it, however hard the grip.
     NotBalanceableInsideCones,

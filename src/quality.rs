@@ -238,7 +238,7 @@ pub fn epsilon(
     options: &EpsilonSettings,
 ) -> Epsilon {
     let tol = options.tolerance;
-    let mut poly = Polytope::new(map, sections, norm, tol);
+    let mut poly = Polytope::new(map, sections, norm, tol, options.coplanarity);
     if norm == Norm::L1 {
         poly.run(options.max_steps, usize::MAX);
     }
@@ -250,7 +250,7 @@ pub fn epsilon(
     let p = map.wrench_dim();
     let mut support = SupportFn::new(map, sections, norm);
     let mut h = |u: &[f64]| support.eval(u);
-    let mut cells = SphereSearch::new(p, tol, &mut h);
+    let mut cells = SphereSearch::new(p, tol, options.rounding, &mut h);
     let (per_query, per_facet) = work_units(map);
     let mut share = 256 * per_query;
     loop {
@@ -307,7 +307,8 @@ pub fn epsilon_by_polytope(
     tol: f64,
     max_steps: usize,
 ) -> Epsilon {
-    let mut poly = Polytope::new(map, sections, norm, tol);
+    let coplanarity = EpsilonSettings::default().coplanarity;
+    let mut poly = Polytope::new(map, sections, norm, tol, coplanarity);
     poly.run(max_steps, usize::MAX);
     poly.epsilon()
 }
@@ -347,7 +348,13 @@ struct Polytope<'a> {
 
 impl<'a> Polytope<'a> {
     /// Starts from the support points along ±e_j, then along ±e_i ± e_j if those are flat.
-    fn new(map: &'a GraspMap, sections: Sections, norm: Norm, tol: f64) -> Polytope<'a> {
+    fn new(
+        map: &'a GraspMap,
+        sections: Sections,
+        norm: Norm,
+        tol: f64,
+        coplanarity: f64,
+    ) -> Polytope<'a> {
         let p = map.wrench_dim();
         let mut poly = Polytope {
             support: SupportFn::new(map, sections, norm),
@@ -366,7 +373,7 @@ impl<'a> Polytope<'a> {
                 points.push(poly.query(u));
             }
         }
-        poly.hull = Hull::new(p, points.clone());
+        poly.hull = Hull::with_tolerance(p, points.clone(), coplanarity);
         if poly.hull.is_none() {
             let r = std::f64::consts::FRAC_1_SQRT_2;
             for i in 0..p {
@@ -379,7 +386,7 @@ impl<'a> Polytope<'a> {
                     }
                 }
             }
-            poly.hull = Hull::new(p, points);
+            poly.hull = Hull::with_tolerance(p, points, coplanarity);
         }
         poly
     }

@@ -12,7 +12,7 @@ use serde::ser::{SerializeSeq, Serializer};
 use serde::Serialize;
 
 use crate::closure::{Reason, Verdict};
-use crate::contact::{ContactType, Space};
+use crate::contact::Space;
 use crate::error::{Error, ErrorKind};
 use crate::loads::{Hold, LoadReason};
 use crate::model::Grasp;
@@ -34,7 +34,7 @@ pub struct Report<'a> {
     pub schema_version: u32,
     pub source: &'a str,
     pub name: Option<&'a str>,
-    pub space: Space,
+    pub space: &'static str,
     pub wrench_dim: usize,
     pub characteristic_length: f64,
     pub contacts: Vec<ContactRecord<'a>>,
@@ -52,8 +52,9 @@ pub struct Report<'a> {
 pub struct ContactRecord<'a> {
     pub index: usize,
     pub name: Option<&'a str>,
+    /// The file format's name of the contact type.
     #[serde(rename = "type")]
-    pub kind: ContactType,
+    pub kind: &'static str,
     /// The first `d` coordinates (planar: 2).
     pub position: &'a [f64],
     /// R_oc, row by row (planar: 2×2).
@@ -69,7 +70,7 @@ pub struct ClosureRecord<'a> {
     pub margin: Option<f64>,
     pub internal_force: Option<&'a [f64]>,
     pub unresisted_wrench: Option<&'a [f64]>,
-    pub reason: Option<Reason>,
+    pub reason: Option<&'static str>,
 }
 
 #[derive(Debug, Serialize)]
@@ -80,7 +81,7 @@ pub struct LoadRecord<'a> {
     pub holds: bool,
     pub peak_normal_force: Option<f64>,
     pub contact_forces: Option<&'a [f64]>,
-    pub reason: Option<LoadReason>,
+    pub reason: Option<&'static str>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peak_without_limits: Option<f64>,
 }
@@ -123,7 +124,7 @@ pub struct ErrorRecord<'a> {
 
 #[derive(Debug, Serialize)]
 pub struct ErrorDetail<'a> {
-    pub kind: ErrorKind,
+    pub kind: &'static str,
     pub message: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub line: Option<usize>,
@@ -181,6 +182,40 @@ impl Serialize for Columns {
     }
 }
 
+/// `space`.
+pub fn space_name(space: Space) -> &'static str {
+    match space {
+        Space::Spatial => "spatial",
+        Space::Planar => "planar",
+    }
+}
+
+/// `closure.reason`.
+pub fn reason_name(reason: Reason) -> &'static str {
+    match reason {
+        Reason::RankDeficient => "rank-deficient",
+        Reason::NoInternalForceInsideCones => "no-internal-force-inside-cones",
+        Reason::WithinTolerance => "within-tolerance",
+    }
+}
+
+/// `loads[].reason`.
+pub fn load_reason_name(reason: LoadReason) -> &'static str {
+    match reason {
+        LoadReason::NotBalanceableInsideCones => "not-balanceable-inside-cones",
+        LoadReason::ExceedsForceLimits => "exceeds-force-limits",
+    }
+}
+
+/// `error.kind`.
+pub fn error_kind_name(kind: ErrorKind) -> &'static str {
+    match kind {
+        ErrorKind::Read => "read",
+        ErrorKind::Input => "input",
+        ErrorKind::Solver => "solver",
+    }
+}
+
 impl<'a> Report<'a> {
     /// The report of an analysed grasp.
     pub fn new(source: &'a str, grasp: &'a Grasp, analysis: &'a Analysis) -> Self {
@@ -193,7 +228,7 @@ impl<'a> Report<'a> {
             .map(|(i, c)| ContactRecord {
                 index: i,
                 name: c.name.as_deref(),
-                kind: c.model.kind(),
+                kind: c.model.kind().as_str(),
                 position: &c.pose.translation.vector.as_slice()[..d],
                 rotation: Block(c.pose.rotation.matrix(), d),
                 mu: c.model.mu(),
@@ -208,7 +243,11 @@ impl<'a> Report<'a> {
             Verdict::Open {
                 reason,
                 unresisted_wrench,
-            } => (None, unresisted_wrench.as_deref(), Some(*reason)),
+            } => (
+                None,
+                unresisted_wrench.as_deref(),
+                Some(reason_name(*reason)),
+            ),
         };
         let loads = grasp
             .loads
@@ -231,7 +270,7 @@ impl<'a> Report<'a> {
                     holds: hold.holds(),
                     peak_normal_force: peak,
                     contact_forces: forces,
-                    reason: hold.reason(),
+                    reason: hold.reason().map(load_reason_name),
                     peak_without_limits: without,
                 }
             })
@@ -240,7 +279,7 @@ impl<'a> Report<'a> {
             schema_version: SCHEMA_VERSION,
             source,
             name: grasp.name.as_deref(),
-            space: grasp.space,
+            space: space_name(grasp.space),
             wrench_dim: map.wrench_dim(),
             characteristic_length: map.length,
             contacts,
@@ -296,7 +335,7 @@ impl<'a> ErrorRecord<'a> {
             schema_version: SCHEMA_VERSION,
             source,
             error: ErrorDetail {
-                kind: e.kind(),
+                kind: error_kind_name(e.kind()),
                 message: e.to_string(),
                 line: input.and_then(|i| i.line),
                 column: input.and_then(|i| i.column),

@@ -56,6 +56,12 @@ pub struct EpsilonSettings {
     /// Cap on the support queries of the sphere search (each unfinished cell holds ~150
     /// bytes, so this also bounds memory). Default 1,000,000.
     pub max_queries: usize,
+    /// Points of the inner polytope within this · (largest point) of a facet's plane count
+    /// as on it (coplanar and repeated support points are common). Default 1e-11.
+    pub coplanarity: f64,
+    /// The sphere search's lower bound keeps this · (largest ‖w‖₁) for rounding in its
+    /// corner sums. Default 1e-13.
+    pub rounding: f64,
 }
 
 impl Default for Settings {
@@ -91,6 +97,8 @@ impl Default for EpsilonSettings {
             tolerance: 1e-3,
             max_steps: 2000,
             max_queries: 1_000_000,
+            coplanarity: 1e-11,
+            rounding: 1e-13,
         }
     }
 }

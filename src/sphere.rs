@@ -18,7 +18,7 @@ pub const MAX_DIM: usize = 6;
 /// A bracket on min over the unit sphere of h.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bracket {
-    /// Proven lower bound, less an allowance for rounding (1e-13 of the largest ‖w‖₁).
+    /// Proven lower bound, less an allowance for rounding (a fraction of the largest ‖w‖₁).
     pub lower: f64,
     /// The least h(u) found.
     pub upper: f64,
@@ -37,7 +37,8 @@ pub fn min_on_sphere(
     tol: f64,
     max_queries: usize,
 ) -> Bracket {
-    let mut search = SphereSearch::new(p, tol, &mut h);
+    let rounding = crate::settings::EpsilonSettings::default().rounding;
+    let mut search = SphereSearch::new(p, tol, rounding, &mut h);
     search.run(&mut h, max_queries);
     search.bracket()
 }
@@ -55,10 +56,12 @@ pub struct SphereSearch {
 }
 
 impl SphereSearch {
-    /// Queries the centres of the 2p cube faces.
+    /// Queries the centres of the 2p cube faces. `rounding` is the allowance for rounding in
+    /// the corner bounds, relative to the largest ‖w‖₁ seen.
     pub fn new(
         p: usize,
         tol: f64,
+        rounding: f64,
         h: &mut impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
     ) -> SphereSearch {
         assert!((2..=MAX_DIM).contains(&p), "wrench dimension {p}");
@@ -69,6 +72,7 @@ impl SphereSearch {
             queries: 0,
             reach: 0.0,
             tol,
+            rounding,
             anchor: None,
         };
         let mut heap = BinaryHeap::new();
@@ -165,7 +169,7 @@ impl SphereSearch {
     /// The current bracket.
     pub fn bracket(&self) -> Bracket {
         let waiting = self.heap.peek().map_or(f64::INFINITY, |c| c.lower);
-        let lower = waiting.min(self.finished) - 1e-13 * self.state.reach;
+        let lower = waiting.min(self.finished) - self.state.rounding * self.state.reach;
         Bracket {
             lower: lower.min(self.state.upper),
             upper: self.state.upper,
@@ -310,6 +314,7 @@ struct Incumbent {
     /// The largest ‖w‖₁ seen: the scale of the rounding in the corner bounds.
     reach: f64,
     tol: f64,
+    rounding: f64,
     /// A point of the set offered to every cell.
     anchor: Option<[f64; MAX_DIM]>,
 }

@@ -193,7 +193,7 @@ impl Reporter for Junit {
             Outcome::Error(e) => format!(
                 "\n      <error message=\"{}\" type=\"{}\">{}</error>\n    ",
                 xml_attr(&e.to_string()),
-                e.kind().as_str(),
+                crate::report::error_kind_name(e.kind()),
                 xml_text(&place(r))
             ),
         };

@@ -1,25 +1,23 @@
 //! `grasp check`: every format, exit statuses, directories, ordering.
 
-use crate::common::grasp_cmd as grasp;
+use crate::common::{grasp_cmd as grasp, point_box, soft_box};
 use assert_cmd::Command;
 use std::fs;
 use std::path::Path;
 
-const CLOSED: &str = "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 0.2\n\
-[[contact]]\nposition = [0.0, -1.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n\
-[[contact]]\nposition = [0.0, 1.0, 0.0]\nnormal = [0.0, -1.0, 0.0]\n";
+fn closed() -> String {
+    soft_box(0.5, 0.2, 1.0)
+}
 
 fn pinch() -> String {
-    CLOSED
-        .replace("soft-finger", "point-with-friction")
-        .replace("gamma = 0.2\n", "")
+    point_box(0.5, 1.0)
 }
 
 /// A tree: a/ok.toml (closed, no [expect]), a/b/pinch.toml (not closed, expects closure),
 /// a/b/c/open.toml (expects what it is), a/notes.txt (skipped), a/bad.toml (bad key).
 fn tree(dir: &Path) {
     fs::create_dir_all(dir.join("a/b/c")).unwrap();
-    fs::write(dir.join("a/ok.toml"), CLOSED).unwrap();
+    fs::write(dir.join("a/ok.toml"), closed()).unwrap();
     fs::write(
         dir.join("a/b/pinch.toml"),
         pinch() + "[expect]\nforce_closure = true\n",
@@ -33,7 +31,7 @@ fn tree(dir: &Path) {
     fs::write(dir.join("a/notes.txt"), "not a grasp").unwrap();
     fs::write(
         dir.join("a/bad.toml"),
-        CLOSED.replace("mu = 0.5", "friction = 0.5"),
+        closed().replace("mu = 5e-1", "friction = 5e-1"),
     )
     .unwrap();
 }
@@ -75,7 +73,7 @@ fn runs_are_deterministic_whatever_the_parallelism() {
     let t = tempfile::tempdir().unwrap();
     tree(t.path());
     for i in 0..40 {
-        fs::write(t.path().join(format!("a/b/extra-{i:02}.toml")), CLOSED).unwrap();
+        fs::write(t.path().join(format!("a/b/extra-{i:02}.toml")), closed()).unwrap();
     }
     let one = stdout(
         grasp()
@@ -178,21 +176,20 @@ fn expectations_on_margin_epsilon_and_loads() {
     let d = t.path();
     fs::write(
         d.join("margin.toml"),
-        CLOSED.to_string() + "[expect]\nmin_margin = 0.2\n",
+        closed() + "[expect]\nmin_margin = 0.2\n",
     )
     .unwrap();
     fs::write(
         d.join("eps-ok.toml"),
-        CLOSED.to_string() + "[expect]\nmin_epsilon = 0.19\n",
+        closed() + "[expect]\nmin_epsilon = 0.19\n",
     )
     .unwrap();
     fs::write(
         d.join("eps-bad.toml"),
-        CLOSED.to_string() + "[expect]\nmin_epsilon = 0.25\n",
+        closed() + "[expect]\nmin_epsilon = 0.25\n",
     )
     .unwrap();
-    let heavy =
-        CLOSED.to_string() + "max_normal_force = 5.0\n[[load]]\nname = \"brick\"\nmass = 1.0\n";
+    let heavy = closed() + "max_normal_force = 5.0\n[[load]]\nname = \"brick\"\nmass = 1.0\n";
     fs::write(
         d.join("holds.toml"),
         heavy.replace("max_normal_force = 5.0\n", "") + "[expect]\nholds = true\n",
@@ -205,12 +202,12 @@ fn expectations_on_margin_epsilon_and_loads() {
     .unwrap();
     fs::write(
         d.join("no-load.toml"),
-        CLOSED.to_string() + "[expect]\nholds = true\n",
+        closed() + "[expect]\nholds = true\n",
     )
     .unwrap();
     fs::write(
         d.join("typo.toml"),
-        CLOSED.to_string() + "[expect]\nforce_closed = true\n",
+        closed() + "[expect]\nforce_closed = true\n",
     )
     .unwrap();
     let text = stdout(grasp().current_dir(d).args(["check", "."]), 2);
@@ -256,7 +253,7 @@ fn json_reports_keep_epsilon_linf() {
     let t = tempfile::tempdir().unwrap();
     fs::write(
         t.path().join("eps.toml"),
-        CLOSED.to_string() + "[expect]\nmin_epsilon = 0.19\n",
+        closed() + "[expect]\nmin_epsilon = 0.19\n",
     )
     .unwrap();
     let text = stdout(
@@ -278,7 +275,7 @@ fn json_reports_keep_epsilon_linf() {
 #[test]
 fn missing_paths_and_explicit_files() {
     let t = tempfile::tempdir().unwrap();
-    fs::write(t.path().join("grasp.txt"), CLOSED).unwrap();
+    fs::write(t.path().join("grasp.txt"), closed()).unwrap();
     // an explicitly named file is checked whatever its extension
     let text = stdout(
         grasp()
