@@ -103,81 +103,112 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         });
     }
 
-    let fail = |f: Failure| SolverError {
-        program: Which::Margin,
-        status: f.status,
-        iterations: f.iterations,
+    // Theory's margin weighs a soft finger's torsion over L; the verdict and its band use the
+    // intrinsic margin (torsion over ℓ), which does not depend on where the object origin
+    // is. Both have the same sign, and the intrinsic one lies between s and ρ·s (ρ = L/ℓ)
+    // for theory's s, so one solve decides unless that range straddles the band.
+    let rho = map.length / map.spread;
+    let weighted = rho != 1.0 && map.models.iter().any(|c| c.gamma().is_some());
+    let (reported, factor) = margin_program(map, if weighted { rho } else { 1.0 });
+    let intrinsic = weighted.then(|| margin_program(map, 1.0).0);
+    let band = settings.margin_tolerance;
+    let mut margin: Option<Option<f64>> = None;
+    let mut problem = Failure {
+        status: "no attempt".into(),
+        iterations: 0,
     };
-    // The verdict and its band use the intrinsic margin (torsion over ℓ), which does not
-    // depend on where the object origin is; theory's margin weighs torsion over L, which
-    // has the same sign, and is what is reported (a second solve only where they differ).
-    let (program, _) = margin_program(map, 1.0);
-    let mut attempt = Attempt::Fast;
-    loop {
-        let m = solve_margin(map, &program, settings, attempt).map_err(fail)?;
-        let dual_wrench = Some(to_file(&m.dual));
-        let intrinsic = m.optimum.as_ref().map(|(s, _)| *s);
-        let torsion = map.length / map.spread;
-        let margin = match intrinsic {
-            Some(_) if torsion != 1.0 && map.models.iter().any(|c| c.gamma().is_some()) => {
-                let (reported, factor) = margin_program(map, torsion);
-                solve_margin(map, &reported, settings, Attempt::Fast)
-                    .or_else(|_| solve_margin(map, &reported, settings, Attempt::Careful))
-                    .map_err(fail)?
-                    .optimum
-                    .map(|(s, _)| s * factor)
-            }
-            other => other,
+    let mut skip_reported = false;
+    for (exact, attempt) in [
+        (false, Attempt::Fast),
+        (false, Attempt::Careful),
+        (true, Attempt::Fast),
+        (true, Attempt::Careful),
+    ] {
+        let program = match (exact, &intrinsic) {
+            (false, _) if skip_reported => continue,
+            (false, _) => &reported,
+            (true, Some(p)) => p,
+            (true, None) => break,
         };
-        let verdict = match &m.optimum {
-            _ if !full_rank => rank_deficient(),
-            None => Verdict::Open {
+        let m = match solve_margin(map, program, settings, attempt) {
+            Ok(m) => m,
+            Err(f) => {
+                problem = f;
+                continue;
+            }
+        };
+        let s = m
+            .optimum
+            .as_ref()
+            .map(|(s, _)| if exact { *s } else { *s * factor });
+        if !exact && margin.is_none() {
+            margin = Some(s);
+        }
+        // The range of the intrinsic margin.
+        let range = s.map(|s| {
+            if exact || !weighted {
+                (s, s)
+            } else {
+                (s.min(rho * s), s.max(rho * s))
+            }
+        });
+        let verdict = match (range, &m.optimum) {
+            _ if !full_rank => Some(rank_deficient()),
+            (None, _) => Some(Verdict::Open {
                 reason: Reason::NoInternalForceInsideCones,
                 unresisted_wrench: unresisted(&m.dual, false),
-            },
-            Some((s, f)) if *s > settings.margin_tolerance => {
+            }),
+            (Some((lo, _)), Some((_, f))) if lo > band => {
                 let f = internal_force(map, rank, f, snap);
                 match certificate::check_internal_force(map, &f, tol) {
-                    Ok(()) => Verdict::Closed { internal_force: f },
-                    Err(_) if attempt == Attempt::Fast => {
-                        attempt = Attempt::Careful;
-                        continue;
-                    }
+                    Ok(()) => Some(Verdict::Closed { internal_force: f }),
                     Err(defect) => {
-                        return Err(SolverError {
-                            program: Which::Margin,
+                        problem = Failure {
                             status: format!("its internal force failed its check: {defect}"),
                             iterations: 0,
-                        })
+                        };
+                        None
                     }
                 }
             }
-            Some((s, _)) => {
-                let reason = if *s < -settings.margin_tolerance {
-                    Reason::NoInternalForceInsideCones
-                } else {
-                    Reason::WithinTolerance
-                };
+            (Some((_, hi)), _) if hi < -band => {
                 let w = unresisted(&m.dual, false);
-                if w.is_none()
-                    && reason == Reason::NoInternalForceInsideCones
-                    && attempt == Attempt::Fast
-                {
-                    attempt = Attempt::Careful;
-                    continue;
-                }
-                Verdict::Open {
-                    reason,
-                    unresisted_wrench: w,
+                match w {
+                    Some(w) => Some(Verdict::Open {
+                        reason: Reason::NoInternalForceInsideCones,
+                        unresisted_wrench: Some(w),
+                    }),
+                    // A clear negative margin deserves a certificate: try harder first.
+                    None if attempt == Attempt::Fast => None,
+                    None => Some(Verdict::Open {
+                        reason: Reason::NoInternalForceInsideCones,
+                        unresisted_wrench: None,
+                    }),
                 }
             }
+            _ if exact || !weighted => Some(Verdict::Open {
+                reason: Reason::WithinTolerance,
+                unresisted_wrench: unresisted(&m.dual, false),
+            }),
+            // Theory's margin leaves the band undecided: the intrinsic program decides.
+            _ => {
+                skip_reported = true;
+                None
+            }
         };
-        return Ok(Closure {
-            margin,
-            verdict,
-            dual_wrench,
-        });
+        if let (Some(verdict), Some(margin)) = (verdict, margin) {
+            return Ok(Closure {
+                margin,
+                verdict,
+                dual_wrench: Some(to_file(&m.dual)),
+            });
+        }
     }
+    Err(SolverError {
+        program: Which::Margin,
+        status: problem.status,
+        iterations: problem.iterations,
+    })
 }
 
 /// The maximising internal force in file units, with its balance residual removed: the
