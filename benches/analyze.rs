@@ -38,6 +38,7 @@ fn line(bytes: &[u8], options: &Options) -> String {
         .and_then(|g| grasp::analyze(&g, options).map(|a| (g, a)));
     let analysed = Analysed {
         source: "bench.toml".into(),
+        id: None,
         result,
     };
     serde_json::to_string(&analysed.record()).unwrap()

@@ -37,8 +37,10 @@ fn check_dir(dir: &str, pool: &rayon::ThreadPool) -> Summary {
     let options = CheckOptions::default();
     check::run(
         entries,
+        batch::InputFormat::Auto,
         &options,
         Format::Brief,
+        &check::Style::default(),
         pool,
         &mut std::io::sink(),
         &mut std::io::sink(),

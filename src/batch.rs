@@ -3,7 +3,7 @@
 //! bounded chunk at a time. `grasp analyze`, `grasp check` and the benchmarks share it.
 
 use std::ffi::OsStr;
-use std::io::{self, Read};
+use std::io::{self, BufRead, Read};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, InputError, ReadError};
@@ -98,9 +98,10 @@ impl Entry {
     }
 }
 
-/// Whether the walk takes a file of this name (`*.toml`).
+/// Whether the walk takes a file of this name (`*.toml`, and JSON Lines `*.jsonl`,
+/// `*.ndjson`).
 fn is_grasp_file(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e == "toml")
+    path.extension().is_some_and(|e| e == "toml") || is_json_lines(path)
 }
 
 /// Expand the arguments, in order: a directory becomes its grasp files (recursively, sorted;
@@ -125,7 +126,7 @@ pub fn collect(args: &[impl AsRef<OsStr>]) -> Vec<Entry> {
                 entries.extend(found.into_iter().map(|p| Entry::Input(Source::Path(p))));
                 if none {
                     let why = io::Error::other(format!(
-                        "no grasp files (*.toml) found in {}",
+                        "no grasp files (*.toml, *.jsonl, *.ndjson) found in {}",
                         path.to_string_lossy()
                     ));
                     entries.push(Entry::Unreadable(source, ReadError::from(why).into()));
@@ -211,7 +212,7 @@ pub fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, rayon::ThreadPoolB
 /// the run.
 pub fn for_each_ordered<T: Send, R: Send, E>(
     pool: &rayon::ThreadPool,
-    items: Vec<T>,
+    items: impl IntoIterator<Item = T>,
     chunk: usize,
     work: impl Fn(T) -> R + Sync,
     mut sink: impl FnMut(R) -> Result<(), E>,
@@ -230,31 +231,251 @@ pub fn for_each_ordered<T: Send, R: Send, E>(
     }
 }
 
-/// One analysed input: the grasp and its analysis, or why there is none.
+/// How inputs are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InputFormat {
+    /// By name: `*.jsonl` and `*.ndjson` are JSON Lines, anything else (and stdin) TOML.
+    #[default]
+    Auto,
+    Toml,
+    /// One grasp per non-empty line, as a JSON object ([`crate::input::parse_json_grasp`]).
+    JsonLines,
+}
+
+impl InputFormat {
+    fn is_json_lines(self, source: &Source) -> bool {
+        match (self, source) {
+            (InputFormat::JsonLines, _) => true,
+            (InputFormat::Toml, _) | (InputFormat::Auto, Source::Stdin) => false,
+            (InputFormat::Auto, Source::Path(p)) => is_json_lines(p),
+        }
+    }
+}
+
+fn is_json_lines(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e == "jsonl" || e == "ndjson")
+}
+
+/// One grasp to analyse.
+#[derive(Debug)]
+pub enum Job {
+    /// A TOML input, read by the worker that analyses it.
+    Toml(Source),
+    /// One JSON Lines record, already read; `source` is `FILE:LINE`.
+    Record {
+        source: String,
+        line: usize,
+        text: String,
+    },
+    /// Nothing to analyse: an entry that could not be read, or a line that is not text.
+    Failed { source: String, error: Error },
+}
+
+/// A job's grasp, validated, or why there is none.
+#[derive(Debug)]
+pub struct Loaded {
+    pub source: String,
+    /// A JSON Lines record's `id`, where it could be read.
+    pub id: Option<crate::model::Id>,
+    pub result: Result<Grasp, Error>,
+}
+
+impl Job {
+    /// Read (a TOML input) and validate.
+    pub fn load(self, settings: &crate::Settings) -> Loaded {
+        match self {
+            Job::Toml(source) => {
+                let result = source
+                    .read()
+                    .and_then(|bytes| crate::load(&bytes, settings));
+                Loaded {
+                    source: source.display(),
+                    id: None,
+                    result,
+                }
+            }
+            Job::Record { source, line, text } => {
+                match crate::input::parse_json_grasp(&text, line, settings) {
+                    Ok(grasp) => Loaded {
+                        source,
+                        id: grasp.id.clone(),
+                        result: Ok(grasp),
+                    },
+                    Err((id, e)) => Loaded {
+                        source,
+                        id,
+                        result: Err(e.into()),
+                    },
+                }
+            }
+            Job::Failed { source, error } => Loaded {
+                source,
+                id: None,
+                result: Err(error),
+            },
+        }
+    }
+}
+
+/// The jobs of the entries, in order: a TOML input is one job, a JSON Lines input one job
+/// per non-empty line, read lazily (a stream of any length is held a chunk at a time).
+pub fn jobs(entries: Vec<Entry>, format: InputFormat) -> impl Iterator<Item = Job> {
+    Jobs {
+        entries: entries.into_iter(),
+        format,
+        stream: None,
+    }
+}
+
+struct Jobs {
+    entries: std::vec::IntoIter<Entry>,
+    format: InputFormat,
+    stream: Option<Lines>,
+}
+
+impl Iterator for Jobs {
+    type Item = Job;
+
+    fn next(&mut self) -> Option<Job> {
+        loop {
+            if let Some(stream) = &mut self.stream {
+                match stream.next_job() {
+                    Some(job) => return Some(job),
+                    None => self.stream = None,
+                }
+            }
+            match self.entries.next()? {
+                Entry::Unreadable(source, error) => {
+                    return Some(Job::Failed {
+                        source: source.display(),
+                        error,
+                    })
+                }
+                Entry::Input(source) if self.format.is_json_lines(&source) => {
+                    let reader: io::Result<Box<dyn BufRead>> = match &source {
+                        Source::Stdin => Ok(Box::new(io::BufReader::new(io::stdin()))),
+                        Source::Path(p) => std::fs::File::open(p)
+                            .map(|f| Box::new(io::BufReader::new(f)) as Box<dyn BufRead>),
+                    };
+                    match reader {
+                        Ok(reader) => {
+                            self.stream = Some(Lines {
+                                name: source.display(),
+                                reader,
+                                line: 0,
+                            })
+                        }
+                        Err(e) => {
+                            return Some(Job::Failed {
+                                source: source.display(),
+                                error: ReadError::from(e).into(),
+                            })
+                        }
+                    }
+                }
+                Entry::Input(source) => return Some(Job::Toml(source)),
+            }
+        }
+    }
+}
+
+/// The records of one JSON Lines input.
+struct Lines {
+    name: String,
+    reader: Box<dyn BufRead>,
+    line: usize,
+}
+
+impl Lines {
+    fn next_job(&mut self) -> Option<Job> {
+        let limit = MAX_INPUT_BYTES as u64;
+        loop {
+            let mut buf = Vec::new();
+            self.line += 1;
+            let source = format!("{}:{}", self.name, self.line);
+            let read = (&mut self.reader)
+                .take(limit + 1)
+                .read_until(b'\n', &mut buf);
+            match read {
+                Ok(0) => return None,
+                Err(e) => {
+                    // The stream cannot go on; report where it broke.
+                    self.reader = Box::new(io::empty());
+                    return Some(Job::Failed {
+                        source,
+                        error: ReadError::from(e).into(),
+                    });
+                }
+                Ok(_) => {}
+            }
+            if buf.len() as u64 > limit && buf.last() != Some(&b'\n') {
+                // Skip the rest of the overlong line, keeping memory bounded.
+                let mut rest = Vec::new();
+                while (&mut self.reader)
+                    .take(1 << 16)
+                    .read_until(b'\n', &mut rest)
+                    .is_ok_and(|n| n > 0)
+                    && rest.last() != Some(&b'\n')
+                {
+                    rest.clear();
+                }
+                let mut e = InputError::new(format!(
+                    "line is longer than {MAX_INPUT_BYTES} bytes, the limit of a record"
+                ));
+                e.line = Some(self.line);
+                return Some(Job::Failed {
+                    source,
+                    error: e.into(),
+                });
+            }
+            while matches!(buf.last(), Some(b'\n' | b'\r')) {
+                buf.pop();
+            }
+            if buf.iter().all(u8::is_ascii_whitespace) {
+                continue;
+            }
+            return Some(match String::from_utf8(buf) {
+                Ok(text) => Job::Record {
+                    source,
+                    line: self.line,
+                    text,
+                },
+                Err(e) => {
+                    let mut err = InputError::new(format!(
+                        "is not UTF-8 text: invalid byte at offset {}",
+                        e.utf8_error().valid_up_to()
+                    ));
+                    err.line = Some(self.line);
+                    Job::Failed {
+                        source,
+                        error: err.into(),
+                    }
+                }
+            });
+        }
+    }
+}
+
+/// One analysed grasp: the grasp and its analysis, or why there is none.
 #[derive(Debug)]
 pub struct Analysed {
     pub source: String,
+    /// A JSON Lines record's `id`, where it could be read.
+    pub id: Option<crate::model::Id>,
     pub result: Result<(Grasp, Analysis), Error>,
 }
 
 impl Analysed {
-    /// Read, load and analyse one input.
-    pub fn run(source: &Source, options: &Options) -> Analysed {
-        let result = source
-            .read()
-            .and_then(|bytes| crate::load(&bytes, &options.settings))
-            .and_then(|grasp| crate::analyze(&grasp, options).map(|a| (grasp, a)));
+    /// Read, load and analyse one job.
+    pub fn run(job: Job, options: &Options) -> Analysed {
+        let loaded = job.load(&options.settings);
         Analysed {
-            source: source.display(),
-            result,
-        }
-    }
-
-    /// An entry that yielded no input.
-    pub fn unreadable(source: &Source, error: Error) -> Analysed {
-        Analysed {
-            source: source.display(),
-            result: Err(error),
+            source: loaded.source,
+            id: loaded.id,
+            result: loaded
+                .result
+                .and_then(|grasp| crate::analyze(&grasp, options).map(|a| (grasp, a))),
         }
     }
 
@@ -264,7 +485,7 @@ impl Analysed {
             Ok((grasp, analysis)) => {
                 Record::Report(Box::new(Report::new(&self.source, grasp, analysis)))
             }
-            Err(e) => Record::Error(ErrorRecord::new(&self.source, e)),
+            Err(e) => Record::Error(ErrorRecord::new(&self.source, self.id.as_ref(), e)),
         }
     }
 }

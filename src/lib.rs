@@ -27,6 +27,7 @@ pub mod loads;
 pub mod model;
 pub mod quality;
 pub mod report;
+pub mod schema;
 pub mod settings;
 pub mod socp;
 pub mod sphere;

@@ -5,8 +5,8 @@ use std::ffi::OsString;
 use std::io::{self, IsTerminal, Write};
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
-use grasp::batch::{self, Analysed, Entry};
+use clap::{CommandFactory, Parser, Subcommand};
+use grasp::batch::{self, Analysed, InputFormat};
 use grasp::check::{self, CheckOptions, ExitStatus, Format};
 use grasp::{Options, QualityRequest, Settings};
 
@@ -49,6 +49,26 @@ enum Command {
     /// Check grasp files against the [expect] tables written in them (for CI)
     #[command(after_help = CHECK_EXAMPLE)]
     Check(CheckArgs),
+    /// Print a JSON Schema (draft 2020-12): of a grasp file, or of a report line
+    Schema {
+        #[arg(value_enum)]
+        which: SchemaName,
+    },
+    /// Print a shell completion script (e.g. `grasp completions bash > ~/.local/share/bash-completion/completions/grasp`)
+    Completions {
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) on stdout (e.g. `grasp man > ~/.local/share/man/man1/grasp.1`)
+    Man,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SchemaName {
+    /// A grasp file (TOML) or JSON Lines record, unknown keys refused
+    Input,
+    /// A report line or an error record
+    Report,
 }
 
 const CHECK_EXAMPLE: &str = "\
@@ -72,11 +92,64 @@ struct CheckArgs {
     /// Report format
     #[arg(long, value_enum, default_value_t = FormatName::Brief)]
     format: FormatName,
+    /// How inputs are read
+    #[arg(long, value_enum, value_name = "FORMAT", default_value_t = InputName::Auto)]
+    input: InputName,
+    /// Print failures, errors and the summary only
+    #[arg(long, short = 'q')]
+    quiet: bool,
+    /// Colour the brief format: auto (on a terminal, unless NO_COLOR is set), always, never
+    #[arg(long, value_enum, value_name = "WHEN", default_value_t = ColorWhen::Auto)]
+    color: ColorWhen,
     #[command(flatten)]
     jobs: JobsArg,
     /// Relative gap at which ε stops, for files that expect min_epsilon
     #[arg(long, value_name = "TOL", default_value_t = Settings::default().epsilon.tolerance, value_parser = positive_f64)]
     epsilon_tolerance: f64,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ColorWhen {
+    Auto,
+    Always,
+    Never,
+}
+
+impl ColorWhen {
+    /// Decided once: a terminal on stdout, no `NO_COLOR`, not a dumb terminal.
+    fn enabled(self) -> bool {
+        match self {
+            ColorWhen::Always => true,
+            ColorWhen::Never => false,
+            ColorWhen::Auto => {
+                io::stdout().is_terminal()
+                    && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
+                    && std::env::var_os("TERM").is_none_or(|t| t != "dumb")
+            }
+        }
+    }
+}
+
+/// How inputs are read.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum InputName {
+    /// By name: *.jsonl and *.ndjson are JSON Lines, the rest (and stdin) TOML
+    Auto,
+    /// Every input is a TOML grasp file
+    Toml,
+    /// Every input is JSON Lines: one grasp per line, the TOML format's keys as a JSON
+    /// object, plus an optional "id"
+    Jsonl,
+}
+
+impl From<InputName> for InputFormat {
+    fn from(i: InputName) -> InputFormat {
+        match i {
+            InputName::Auto => InputFormat::Auto,
+            InputName::Toml => InputFormat::Toml,
+            InputName::Jsonl => InputFormat::JsonLines,
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -119,6 +192,9 @@ struct AnalyzeArgs {
     /// Indent the JSON (one object per file, still in input order)
     #[arg(long)]
     pretty: bool,
+    /// How inputs are read
+    #[arg(long, value_enum, value_name = "FORMAT", default_value_t = InputName::Auto)]
+    input: InputName,
     #[command(flatten)]
     jobs: JobsArg,
     #[command(flatten)]
@@ -168,6 +244,21 @@ fn main() -> ExitCode {
     let status = match cli.command {
         Command::Analyze(args) => analyze(args),
         Command::Check(args) => check(args),
+        Command::Schema { which } => print(match which {
+            SchemaName::Input => grasp::schema::INPUT.as_bytes(),
+            SchemaName::Report => grasp::schema::REPORT.as_bytes(),
+        }),
+        Command::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "grasp", &mut out);
+            print(&out)
+        }
+        Command::Man => {
+            let mut out = Vec::new();
+            clap_mangen::Man::new(Cli::command())
+                .render(&mut out)
+                .and_then(|()| print(&out))
+        }
     };
     match status {
         Ok(status) => ExitCode::from(status.code()),
@@ -178,6 +269,13 @@ fn main() -> ExitCode {
             ExitCode::from(ExitStatus::Error.code())
         }
     }
+}
+
+fn print(bytes: &[u8]) -> io::Result<ExitStatus> {
+    let mut out = io::stdout().lock();
+    out.write_all(bytes)?;
+    out.flush()?;
+    Ok(ExitStatus::Success)
 }
 
 /// Usage errors found after clap: printed, exit 2.
@@ -217,10 +315,19 @@ fn check(args: CheckArgs) -> io::Result<ExitStatus> {
     let stdout = io::stdout();
     let mut out = io::BufWriter::new(stdout.lock());
     let mut err = io::stderr();
+    let style = check::Style {
+        color: args.color.enabled(),
+        quiet: args.quiet,
+        step_summary: std::env::var_os("GITHUB_STEP_SUMMARY")
+            .filter(|p| !p.is_empty() && format == Format::Github)
+            .map(Into::into),
+    };
     let summary = check::run(
         entries,
+        args.input.into(),
         &options,
         format,
+        &style,
         &pool,
         &mut out,
         &mut err,
@@ -250,13 +357,10 @@ fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {
     // Analysed and serialised in parallel, printed in input order.
     batch::for_each_ordered(
         &pool,
-        entries,
+        batch::jobs(entries, args.input.into()),
         512,
         |entry| {
-            let analysed = match entry {
-                Entry::Input(source) => Analysed::run(&source, &options),
-                Entry::Unreadable(source, error) => Analysed::unreadable(&source, error),
-            };
+            let analysed = Analysed::run(entry, &options);
             let record = analysed.record();
             let line = if args.pretty {
                 serde_json::to_string_pretty(&record)

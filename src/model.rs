@@ -6,9 +6,11 @@ use nalgebra::{IsometryMatrix3, Vector3};
 
 pub use crate::contact::{ContactModel, ContactType, Space};
 
-/// A grasp read from one file.
+/// A grasp read from one file or one JSON Lines record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grasp {
+    /// A JSON Lines record's `id`, echoed in its report.
+    pub id: Option<Id>,
     pub name: Option<String>,
     pub space: Space,
     /// `object.characteristic_length`, if the file gave one.
@@ -18,6 +20,13 @@ pub struct Grasp {
     pub contacts: Vec<Contact>,
     pub loads: Vec<Load>,
     pub expect: Expect,
+}
+
+/// A JSON Lines record's `id`: a string or an integer, as written.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Id {
+    Text(String),
+    Integer(i64),
 }
 
 /// One contact, in the object frame. Planar contacts have z = 0 and a rotation about z.

@@ -15,7 +15,7 @@ use crate::closure::{Reason, Verdict};
 use crate::contact::Space;
 use crate::error::{Error, ErrorKind};
 use crate::loads::{Hold, LoadReason};
-use crate::model::Grasp;
+use crate::model::{Grasp, Id};
 use crate::quality::{Epsilon, Quality};
 use crate::Analysis;
 
@@ -33,6 +33,9 @@ pub enum Record<'a> {
 pub struct Report<'a> {
     pub schema_version: u32,
     pub source: &'a str,
+    /// A JSON Lines record's `id`, echoed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<IdRecord<'a>>,
     pub name: Option<&'a str>,
     pub space: &'static str,
     pub wrench_dim: usize,
@@ -119,6 +122,8 @@ pub struct LinearizedRecord<'a> {
 pub struct ErrorRecord<'a> {
     pub schema_version: u32,
     pub source: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<IdRecord<'a>>,
     pub error: ErrorDetail<'a>,
 }
 
@@ -132,6 +137,19 @@ pub struct ErrorDetail<'a> {
     pub column: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub key: Option<&'a str>,
+}
+
+/// A record's `id`: a string or an integer, as written.
+#[derive(Debug)]
+pub struct IdRecord<'a>(&'a Id);
+
+impl Serialize for IdRecord<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self.0 {
+            Id::Text(t) => s.serialize_str(t),
+            Id::Integer(n) => s.serialize_i64(*n),
+        }
+    }
 }
 
 /// A matrix as a list of its rows.
@@ -278,6 +296,7 @@ impl<'a> Report<'a> {
         Report {
             schema_version: SCHEMA_VERSION,
             source,
+            id: grasp.id.as_ref().map(IdRecord),
             name: grasp.name.as_deref(),
             space: space_name(grasp.space),
             wrench_dim: map.wrench_dim(),
@@ -329,11 +348,12 @@ impl<'a> QualityRecord<'a> {
 }
 
 impl<'a> ErrorRecord<'a> {
-    pub fn new(source: &'a str, e: &'a Error) -> Self {
+    pub fn new(source: &'a str, id: Option<&'a Id>, e: &'a Error) -> Self {
         let input = e.as_input();
         ErrorRecord {
             schema_version: SCHEMA_VERSION,
             source,
+            id: id.map(IdRecord),
             error: ErrorDetail {
                 kind: error_kind_name(e.kind()),
                 message: e.to_string(),
@@ -344,11 +364,15 @@ impl<'a> ErrorRecord<'a> {
         }
     }
 
-    /// `SOURCE:LINE:COL` as far as known.
+    /// `SOURCE:LINE:COL` as far as known (a JSON Lines record's source names its line
+    /// already: `FILE:LINE:COL`).
     pub fn place(&self) -> String {
         let mut place = self.source.to_string();
         if let Some(l) = self.error.line {
-            place.push_str(&format!(":{l}"));
+            let suffix = format!(":{l}");
+            if !place.ends_with(&suffix) {
+                place.push_str(&suffix);
+            }
             if let Some(c) = self.error.column {
                 place.push_str(&format!(":{c}"));
             }

@@ -23,13 +23,31 @@ pub enum Format {
     Json,
 }
 
+/// How a reporter writes, decided once by the caller (is stdout a terminal? the flags?).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Style {
+    /// Colour `brief` output with ANSI escapes.
+    pub color: bool,
+    /// Failures, errors and the summary only (`brief`, `json`).
+    pub quiet: bool,
+    /// GitHub's job summary file (`GITHUB_STEP_SUMMARY`): the `github` format appends a
+    /// Markdown table of failures to it.
+    pub step_summary: Option<std::path::PathBuf>,
+}
+
 impl Format {
-    pub fn reporter(self) -> Box<dyn Reporter> {
+    pub fn reporter(self, style: &Style) -> Box<dyn Reporter> {
         match self {
-            Format::Brief => Box::new(Brief),
+            Format::Brief => Box::new(Brief {
+                color: style.color,
+                quiet: style.quiet,
+            }),
             Format::Junit => Box::<Junit>::default(),
-            Format::Github => Box::new(Github),
-            Format::Json => Box::new(JsonLines),
+            Format::Github => Box::new(Github {
+                step_summary: style.step_summary.clone(),
+                rows: Vec::new(),
+            }),
+            Format::Json => Box::new(JsonLines { quiet: style.quiet }),
         }
     }
 
@@ -61,39 +79,76 @@ fn place(r: &FileResult) -> String {
 }
 
 /// `ok PATH`, `FAIL PATH: …`, `ERROR PATH:L:C: …`, then `N passed, M failed[, K errors]`.
-pub struct Brief;
+pub struct Brief {
+    color: bool,
+    quiet: bool,
+}
+
+impl Brief {
+    fn paint(&self, style: anstyle::Style, word: &str) -> String {
+        if self.color {
+            format!("{}{word}{}", style.render(), style.render_reset())
+        } else {
+            word.to_string()
+        }
+    }
+}
+
+fn green() -> anstyle::Style {
+    anstyle::Style::new().fg_color(Some(anstyle::AnsiColor::Green.into()))
+}
+
+fn red() -> anstyle::Style {
+    anstyle::Style::new()
+        .bold()
+        .fg_color(Some(anstyle::AnsiColor::Red.into()))
+}
 
 impl Reporter for Brief {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()> {
         match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => {
-                writeln!(out, "ok {}", escape(&r.source))
+                if self.quiet {
+                    return Ok(());
+                }
+                writeln!(out, "{} {}", self.paint(green(), "ok"), escape(&r.source))
             }
             Outcome::Checked { failures, .. } => writeln!(
                 out,
-                "FAIL {}: {}",
+                "{} {}: {}",
+                self.paint(red(), "FAIL"),
                 escape(&r.source),
                 escape(&failures.join("; "))
             ),
-            Outcome::Error(e) => {
-                writeln!(
-                    out,
-                    "ERROR {}: {}",
-                    escape(&place(r)),
-                    escape(&e.to_string())
-                )
-            }
+            Outcome::Error(e) => writeln!(
+                out,
+                "{} {}: {}",
+                self.paint(red(), "ERROR"),
+                escape(&place(r)),
+                escape(&e.to_string())
+            ),
         }
     }
 
     fn finish(&mut self, summary: &Summary, out: &mut dyn Write) -> io::Result<()> {
-        writeln!(out, "{}", summary.line())
+        let style = if summary.failed + summary.errors == 0 {
+            green()
+        } else {
+            red()
+        };
+        writeln!(out, "{}", self.paint(style, &summary.line()))
     }
 }
 
-/// GitHub Actions workflow commands: `::error file=PATH,line=L::message` per failing or bad
-/// file (the line of `[expect]` for failures, of the error for bad files).
-pub struct Github;
+/// GitHub Actions workflow commands: `::error file=PATH,line=L,col=C,title=…::message` per
+/// failing or bad file (the line of `[expect]` for failures, of the error for bad files),
+/// then the summary as a `::notice`; and, when asked, a Markdown table of the failures
+/// appended to the job summary.
+pub struct Github {
+    step_summary: Option<std::path::PathBuf>,
+    /// (file, line, problem) of every failure, for the job summary.
+    rows: Vec<(String, usize, String)>,
+}
 
 /// A workflow command's message: `%`, CR and LF encoded as GitHub documents, and other
 /// control characters escaped so that nothing starts a new command.
@@ -110,30 +165,77 @@ fn gh_property(s: &str) -> String {
     gh_data(s).replace(':', "%3A").replace(',', "%2C")
 }
 
+/// A Markdown table cell: one line, pipes escaped.
+fn md_cell(s: &str) -> String {
+    escape(s).replace('|', "\\|")
+}
+
 impl Reporter for Github {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()> {
-        let (line, message) = match &r.outcome {
+        let (line, column, title, message) = match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => return Ok(()),
-            Outcome::Checked { failures, .. } => {
-                (r.expect_line().unwrap_or(1), failures.join("; "))
-            }
+            Outcome::Checked { failures, .. } => (
+                r.expect_line().unwrap_or(1),
+                None,
+                "grasp check: expectation not met".to_string(),
+                failures.join("; "),
+            ),
             Outcome::Error(e) => (
                 e.as_input().and_then(|i| i.line).unwrap_or(1),
+                e.as_input().and_then(|i| i.column),
+                format!(
+                    "grasp check: {} error",
+                    crate::report::error_kind_name(e.kind())
+                ),
                 e.to_string(),
             ),
         };
+        let col = column.map_or(String::new(), |c| format!(",col={c}"));
         writeln!(
             out,
-            "::error file={},line={line}::{}",
+            "::error file={},line={line}{col},title={}::{}",
             gh_property(&r.source),
+            gh_property(&title),
             gh_data(&message)
-        )
+        )?;
+        self.rows.push((r.source.clone(), line, message));
+        Ok(())
+    }
+
+    fn finish(&mut self, summary: &Summary, out: &mut dyn Write) -> io::Result<()> {
+        writeln!(
+            out,
+            "::notice title=grasp check::{}",
+            gh_data(&summary.line())
+        )?;
+        let Some(path) = &self.step_summary else {
+            return Ok(());
+        };
+        let mut md = format!("### grasp check: {}\n\n", summary.line());
+        if !self.rows.is_empty() {
+            md.push_str("| file | line | problem |\n|---|---|---|\n");
+            for (file, line, problem) in &self.rows {
+                md.push_str(&format!(
+                    "| {} | {line} | {} |\n",
+                    md_cell(file),
+                    md_cell(problem)
+                ));
+            }
+        }
+        md.push('\n');
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?
+            .write_all(md.as_bytes())
     }
 }
 
 /// The analyze records, each with an `expect` object added, as JSON Lines; bad files give
 /// analyze's error record.
-pub struct JsonLines;
+pub struct JsonLines {
+    quiet: bool,
+}
 
 #[derive(Serialize)]
 struct CheckRecord<'a> {
@@ -151,6 +253,9 @@ struct ExpectRecord<'a> {
 
 impl Reporter for JsonLines {
     fn file(&mut self, r: &FileResult, out: &mut dyn Write) -> io::Result<()> {
+        if self.quiet && r.passed() {
+            return Ok(());
+        }
         match &r.outcome {
             Outcome::Checked {
                 grasp,
@@ -168,7 +273,9 @@ impl Reporter for JsonLines {
                 };
                 serde_json::to_writer(&mut *out, &record)?;
             }
-            Outcome::Error(e) => serde_json::to_writer(&mut *out, &ErrorRecord::new(&r.source, e))?,
+            Outcome::Error(e) => {
+                serde_json::to_writer(&mut *out, &ErrorRecord::new(&r.source, r.id.as_ref(), e))?
+            }
         }
         writeln!(out)
     }
@@ -228,5 +335,6 @@ mod tests {
     fn github_escaping() {
         assert_eq!(gh_property("a,b:c%"), "a%2Cb%3Ac%25");
         assert_eq!(gh_data("x\ny\u{1b}"), "x%0Ay\\u001b");
+        assert_eq!(md_cell("a|b\nc"), "a\\|b\\nc");
     }
 }

@@ -10,7 +10,7 @@ use std::io::{self, Write};
 
 use serde::Serialize;
 
-use crate::batch::{self, Entry, Source};
+use crate::batch::{self, Entry, InputFormat, Job};
 use crate::error::Error;
 use crate::model::Grasp;
 use crate::report::ErrorRecord;
@@ -19,7 +19,7 @@ use crate::text::{num, vector};
 use crate::{Analysis, Options};
 
 pub use crate::batch::ExitStatus;
-pub use format::Format;
+pub use format::{Format, Style};
 
 /// How `grasp check` analyses.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -29,10 +29,12 @@ pub struct CheckOptions {
     pub quality: QualityRequest,
 }
 
-/// What became of one file.
+/// What became of one file (or JSON Lines record).
 #[derive(Debug)]
 pub struct FileResult {
     pub source: String,
+    /// A JSON Lines record's `id`, where it could be read.
+    pub id: Option<crate::model::Id>,
     pub outcome: Outcome,
 }
 
@@ -60,18 +62,16 @@ pub struct Checked {
 }
 
 impl FileResult {
-    /// Read, load, analyse and compare one input.
-    pub fn check(source: &Source, options: &CheckOptions) -> FileResult {
-        let analysed = source
-            .read()
-            .and_then(|bytes| crate::load(&bytes, &options.settings))
-            .and_then(|grasp| {
-                let analysis_options = Options {
-                    settings: options.settings.clone(),
-                    quality: grasp.expect.min_epsilon.map(|_| options.quality),
-                };
-                crate::analyze(&grasp, &analysis_options).map(|a| (grasp, a))
-            });
+    /// Read, load, analyse and compare one job.
+    pub fn check(job: Job, options: &CheckOptions) -> FileResult {
+        let loaded = job.load(&options.settings);
+        let analysed = loaded.result.and_then(|grasp| {
+            let analysis_options = Options {
+                settings: options.settings.clone(),
+                quality: grasp.expect.min_epsilon.map(|_| options.quality),
+            };
+            crate::analyze(&grasp, &analysis_options).map(|a| (grasp, a))
+        });
         let outcome = match analysed {
             Ok((grasp, analysis)) => {
                 let (failures, checked) = compare(&grasp, &analysis);
@@ -85,7 +85,8 @@ impl FileResult {
             Err(e) => Outcome::Error(e),
         };
         FileResult {
-            source: source.display(),
+            source: loaded.source,
+            id: loaded.id,
             outcome,
         }
     }
@@ -97,7 +98,7 @@ impl FileResult {
     /// The error record, for a file that could not be analysed.
     pub fn error_record(&self) -> Option<ErrorRecord<'_>> {
         match &self.outcome {
-            Outcome::Error(e) => Some(ErrorRecord::new(&self.source, e)),
+            Outcome::Error(e) => Some(ErrorRecord::new(&self.source, self.id.as_ref(), e)),
             Outcome::Checked { .. } => None,
         }
     }
@@ -244,13 +245,16 @@ impl Summary {
     }
 }
 
-/// Check every entry (sorted by path, each once), report each to `format`'s reporter on
-/// `out` (errors also on `err` for the formats that do not show them), and return the
-/// counts. `progress` is told how many files are done after each chunk.
+/// Check every entry (sorted by path, each once; a JSON Lines input line by line), report
+/// each to `format`'s reporter on `out` (errors also on `err` for the formats that do not
+/// show them), and return the counts. `progress` is told how many are done now and then.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     entries: Vec<Entry>,
+    input: InputFormat,
     options: &CheckOptions,
     format: Format,
+    style: &Style,
     pool: &rayon::ThreadPool,
     out: &mut dyn Write,
     err: &mut dyn Write,
@@ -259,20 +263,14 @@ pub fn run(
     let mut entries = entries;
     entries.sort_by(|a, b| a.source().cmp(b.source()));
     entries.dedup_by(|a, b| matches!((&*a, &*b), (Entry::Input(x), Entry::Input(y)) if x == y));
-    let mut reporter = format.reporter();
+    let mut reporter = format.reporter(style);
     let mut summary = Summary::default();
     let mut done = 0;
     batch::for_each_ordered(
         pool,
-        entries,
+        batch::jobs(entries, input),
         256,
-        |entry| match entry {
-            Entry::Input(source) => FileResult::check(&source, options),
-            Entry::Unreadable(source, error) => FileResult {
-                source: source.display(),
-                outcome: Outcome::Error(error),
-            },
-        },
+        |job: Job| FileResult::check(job, options),
         |r| -> io::Result<()> {
             summary.add(&r);
             if let (Some(e), false) = (r.error_record(), format.shows_errors()) {

@@ -158,15 +158,19 @@ fn github_format() {
         2,
     );
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 2, "{text}");
+    assert_eq!(lines.len(), 3, "{text}");
     // failures point at the [expect] table (line 10 of pinch.toml), errors at the bad key
     assert!(
-        lines[0].starts_with("::error file=a/b/pinch.toml,line=10::expected force_closure = true"),
+        lines[0].starts_with("::error file=a/b/pinch.toml,line=10,title=grasp check%3A expectation not met::expected force_closure = true"),
         "{text}"
     );
     assert!(
-        lines[1].starts_with("::error file=a/bad.toml,line=3::defaults.friction"),
+        lines[1].starts_with("::error file=a/bad.toml,line=3,col=1,title=grasp check%3A input error::defaults.friction"),
         "{text}"
+    );
+    assert_eq!(
+        lines[2],
+        "::notice title=grasp check::2 passed, 1 failed, 1 errors"
     );
 }
 

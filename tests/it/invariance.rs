@@ -99,9 +99,19 @@ fn same_margin(a: &Rec, b: &Rec) {
 }
 
 fn same_singular_values(a: &Rec, b: &Rec) {
+    same_singular_values_to(a, b, 1e-8);
+}
+
+fn same_singular_values_to(a: &Rec, b: &Rec, tol: f64) {
     for (x, y) in a.singular_values.iter().zip(&b.singular_values) {
-        assert!((x - y).abs() < 1e-8 * (1.0 + x.abs()), "σ {x} vs {y}");
+        assert!((x - y).abs() < tol * (1.0 + x.abs()), "σ {x} vs {y}");
     }
+}
+
+/// Positions written `far` sizes from the origin keep only far · 2⁻⁵² of the grasp's size:
+/// that is how closely a moved grasp can match the original at all.
+fn far_tolerance(far: f64) -> f64 {
+    1e-8 + 1e-14 * far
 }
 
 /// The grasp moved rigidly by rotation `q` (a quaternion) and translation `t`, written in
@@ -251,7 +261,7 @@ proptest! {
         check_certificate(&b);
         same_verdict(&a, &b);
         same_margin(&a, &b);
-        same_singular_values(&a, &b);
+        same_singular_values_to(&a, &b, far_tolerance(far));
         // Without a fixed L only the soft fingers' torsion term moves with the origin.
         if cs.iter().all(|x| x.kind < 2) {
             let c = analyze_text(&toml(&shifted, "", false));
@@ -275,6 +285,6 @@ proptest! {
         check_certificate(&b);
         same_verdict(&a, &b);
         same_margin(&a, &b);
-        same_singular_values(&a, &b);
+        same_singular_values_to(&a, &b, far_tolerance(far));
     }
 }

@@ -454,7 +454,7 @@ fn an_empty_directory_is_an_error_not_a_pass() {
     let out = grasp_cmd().arg("check").arg(dir.path()).assert().code(2);
     let stdout = String::from_utf8(out.get_output().stdout.clone()).unwrap();
     assert!(
-        stdout.contains("no grasp files (*.toml) found in"),
+        stdout.contains("no grasp files (*.toml, *.jsonl, *.ndjson) found in"),
         "{stdout}"
     );
     assert!(

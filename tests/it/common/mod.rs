@@ -135,6 +135,7 @@ pub fn record_json(bytes: &[u8], options: &grasp::Options) -> String {
         .and_then(|g| grasp::analyze(&g, options).map(|a| (g, a)));
     let analysed = grasp::batch::Analysed {
         source: "test.toml".into(),
+        id: None,
         result,
     };
     serde_json::to_string(&analysed.record()).unwrap()

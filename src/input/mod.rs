@@ -1,22 +1,25 @@
-//! The grasp file format, version 1: TOML text in, a validated [`Grasp`] out.
+//! The grasp file format, version 1: a TOML file, or one JSON Lines record with the same
+//! keys and nesting, in; a validated [`Grasp`] out.
 //!
-//! The TOML is read into a spanned document tree and walked by hand, so that every error
-//! names the key path (`contact[2].mu`), the line and column, what was wrong and what is
-//! allowed. Unknown keys are errors with a suggestion, so a typo is never silently ignored.
+//! Both readers build the same document tree ([`document`]), which one walk validates, so
+//! every error names the key path (`contact[2].mu`), what was wrong and what is allowed, and
+//! for TOML the line and column. Unknown keys are errors with a suggestion, so a typo is
+//! never silently ignored.
+
+pub mod document;
 
 use std::ops::Range;
 
 use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Vector3};
-use toml::de::{DeTable, DeValue};
-use toml::Spanned;
+
+use document::{Node, Value};
 
 use crate::contact::{ContactModel, ContactType, Space};
 use crate::error::InputError;
 use crate::frames;
-use crate::model::{Contact, Expect, Grasp, Load};
+use crate::model::{Contact, Expect, Grasp, Id, Load};
 use crate::settings::Settings;
 
-type Val<'i> = Spanned<DeValue<'i>>;
 type Result<T> = std::result::Result<T, InputError>;
 
 /// Largest grasp file accepted, in bytes (a 10⁵-contact file is about 15 MB).
@@ -81,12 +84,12 @@ const SYNONYMS: &[(&str, &str)] = &[
     ("force_limit", "max_normal_force"),
 ];
 
-/// Parse and validate one grasp file. Errors carry line and column where they are known.
+/// Parse and validate one TOML grasp file. Errors carry line and column where known.
 pub fn parse_grasp(text: &str, settings: &Settings) -> Result<Grasp> {
-    parse_unlocated(text, settings).map_err(|e| e.locate(text))
+    parse_toml(text, settings).map_err(|e| e.locate(text))
 }
 
-fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
+fn parse_toml(text: &str, settings: &Settings) -> Result<Grasp> {
     if text.len() > MAX_INPUT_BYTES {
         return Err(InputError::new(format!(
             "file is {} bytes; grasp files are limited to {} bytes",
@@ -94,12 +97,68 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
             MAX_INPUT_BYTES
         )));
     }
-    let doc = DeTable::parse(text).map_err(|e| {
-        let mut err = InputError::new(format!("invalid TOML: {}", e.message().trim()));
-        err.span = e.span();
+    let doc = document::from_toml(text).map_err(|(message, span)| {
+        let mut err = InputError::new(format!("invalid TOML: {message}"));
+        err.span = span;
         err
     })?;
-    let root = Table::new(doc.get_ref(), String::new(), doc.span());
+    walk(&doc, Some(text), None, settings)
+}
+
+/// Parse and validate one JSON Lines record: a JSON object with the keys of the TOML
+/// format plus an optional `id` (a string or an integer), which comes back with the grasp
+/// or the error. `line` is the record's line, which every error carries.
+pub fn parse_json_grasp(
+    text: &str,
+    line: usize,
+    settings: &Settings,
+) -> std::result::Result<Grasp, (Option<Id>, InputError)> {
+    let at_line = |mut e: InputError, column: Option<usize>| {
+        e.line = Some(line);
+        e.column = column;
+        e
+    };
+    let doc = document::from_json(text).map_err(|(message, column)| {
+        (
+            None,
+            at_line(InputError::new(format!("invalid JSON: {message}")), column),
+        )
+    })?;
+    let id = match &doc.value {
+        Value::Table(entries) => entries
+            .iter()
+            .find(|(k, _, _)| k == "id")
+            .map(|(_, _, v)| match &v.value {
+                Value::String(s) => Ok(Id::Text(s.to_string())),
+                Value::Number { value: Some(x), .. }
+                    if x.fract() == 0.0 && x.abs() < 9.007_199_254_740_992e15 =>
+                {
+                    Ok(Id::Integer(*x as i64))
+                }
+                _ => Err(InputError::at_key(
+                    "id",
+                    None,
+                    format!("must be a string or an integer, got {}", v.type_name()),
+                )),
+            })
+            .transpose()
+            .map_err(|e| (None, at_line(e, None)))?,
+        _ => None,
+    };
+    let mut grasp = walk(&doc, None, id.clone(), settings).map_err(|e| (id, at_line(e, None)))?;
+    if grasp.expect.present {
+        grasp.expect.line = Some(line);
+    }
+    Ok(grasp)
+}
+
+/// The validation walk over a document, whichever reader made it. `text` (TOML) gives the
+/// `[expect]` table its line; `id` (JSON Lines) is the record's and is not a key to check.
+fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> Result<Grasp> {
+    let mut root = table(doc, "")?;
+    if id.is_some() {
+        root.entries.retain(|(k, _, _)| *k != "id");
+    }
     root.check_keys(TOP_KEYS)?;
 
     let name = root.get("name").map(|v| string(v, "name")).transpose()?;
@@ -111,7 +170,7 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
             other => {
                 return Err(InputError::at_key(
                     "space",
-                    Some(v.span()),
+                    v.span(),
                     format!("must be \"spatial\" or \"planar\", got \"{other}\""),
                 ))
             }
@@ -174,7 +233,7 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
             if let (Some(_), true) = (e.holds, loads.is_empty()) {
                 return Err(InputError::at_key(
                     &t.key("holds"),
-                    t.get("holds").map(|v| v.span()),
+                    t.get("holds").and_then(|v| v.span()),
                     "needs at least one [[load]] to hold",
                 ));
             }
@@ -184,6 +243,7 @@ fn parse_unlocated(text: &str, settings: &Settings) -> Result<Grasp> {
     };
 
     Ok(Grasp {
+        id,
         name,
         space,
         characteristic_length,
@@ -225,7 +285,7 @@ impl Ctx<'_> {
                 };
                 return Err(InputError::at_key(
                     &t.path,
-                    Some(t.span.clone()),
+                    t.span.clone(),
                     format!("needs an orientation: give exactly one of {allowed}"),
                 ));
             }
@@ -238,7 +298,7 @@ impl Ctx<'_> {
                 other => {
                     return Err(InputError::at_key(
                         &t.key("frame"),
-                        Some(v.span()),
+                        v.span(),
                         format!("must be \"object\" or \"world\", got \"{other}\""),
                     ))
                 }
@@ -251,7 +311,7 @@ impl Ctx<'_> {
             if !pose.translation.vector.iter().all(|x| x.is_finite()) {
                 return Err(InputError::at_key(
                     &t.key("position"),
-                    t.get("position").map(|v| v.span()),
+                    t.get("position").and_then(|v| v.span()),
                     "is too far from object.position: their difference overflows",
                 ));
             }
@@ -271,7 +331,7 @@ impl Ctx<'_> {
                 let kind = ContactType::parse(&s).ok_or_else(|| {
                     InputError::at_key(
                         &key,
-                        Some(v.span()),
+                        v.span(),
                         format!(
                             "must be one of \"frictionless\", \"point-with-friction\", \
                              \"soft-finger\", got \"{s}\"{}",
@@ -282,7 +342,7 @@ impl Ctx<'_> {
                 if kind == ContactType::SoftFinger && self.space == Space::Planar {
                     return Err(InputError::at_key(
                         &key,
-                        Some(v.span()),
+                        v.span(),
                         "is \"soft-finger\", which does not exist in the plane \
                          (planar grasps allow \"frictionless\" or \"point-with-friction\")",
                     ));
@@ -295,7 +355,7 @@ impl Ctx<'_> {
             if *mu > self.settings.max_mu {
                 return Err(InputError::at_key(
                     key,
-                    Some(v.span()),
+                    v.span(),
                     format!(
                         "must be at most {:e} (larger friction coefficients are not supported), got {mu:e}",
                         self.settings.max_mu
@@ -313,7 +373,7 @@ impl Ctx<'_> {
             mu.map(|(_, _, x)| x),
             gamma.map(|(_, _, x)| x),
         )
-        .map_err(|why| InputError::at_key(&kind_key.0, Some(kind_key.1), why))?;
+        .map_err(|why| InputError::at_key(&kind_key.0, kind_key.1, why))?;
         Ok(Contact {
             name,
             model,
@@ -332,7 +392,7 @@ impl Ctx<'_> {
         match (t.get("wrench"), t.get("mass")) {
             (Some(_), Some(m)) => Err(InputError::at_key(
                 &t.key("mass"),
-                Some(m.span()),
+                m.span(),
                 "cannot be given with wrench: a load is either a wrench or a mass",
             )),
             (Some(w), None) => {
@@ -340,7 +400,7 @@ impl Ctx<'_> {
                     if let Some(v) = t.get(key) {
                         return Err(InputError::at_key(
                             &t.key(key),
-                            Some(v.span()),
+                            v.span(),
                             "goes with mass, not with wrench",
                         ));
                     }
@@ -357,7 +417,7 @@ impl Ctx<'_> {
                 if mass < 0.0 {
                     return Err(InputError::at_key(
                         &t.key("mass"),
-                        Some(m.span()),
+                        m.span(),
                         format!("must be ≥ 0, got {mass}"),
                     ));
                 }
@@ -378,7 +438,7 @@ impl Ctx<'_> {
                 if !force.iter().all(|x| x.is_finite()) {
                     return Err(InputError::at_key(
                         &t.key("mass"),
-                        Some(m.span()),
+                        m.span(),
                         format!("{mass:e} times gravity overflows: the weight must be finite"),
                     ));
                 }
@@ -387,7 +447,7 @@ impl Ctx<'_> {
                     let key = t.key("center_of_mass");
                     return Err(InputError::at_key(
                         &key,
-                        t.get("center_of_mass").map(|v| v.span()),
+                        t.get("center_of_mass").and_then(|v| v.span()),
                         "is so far out that the weight's torque overflows",
                     ));
                 }
@@ -415,7 +475,7 @@ impl Ctx<'_> {
     }
 
     /// A point: 3 numbers (planar: 2, embedded with z = 0).
-    fn point(&self, v: &Val, key: &str) -> Result<Vector3<f64>> {
+    fn point(&self, v: &Node, key: &str) -> Result<Vector3<f64>> {
         Ok(to3(&vector(v, key, self.space.dim())?))
     }
 
@@ -436,12 +496,12 @@ impl Ctx<'_> {
                 };
                 return Err(InputError::at_key(
                     &t.key(key),
-                    Some(v.span()),
+                    v.span(),
                     format!("{what} one of {}", allowed.join(", ")),
                 ));
             }
         }
-        let given: Vec<(&str, &Val)> = allowed
+        let given: Vec<(&str, &Node)> = allowed
             .iter()
             .filter_map(|&k| t.get(k).map(|v| (k, v)))
             .collect();
@@ -449,7 +509,7 @@ impl Ctx<'_> {
             let (k, v) = given[1];
             return Err(InputError::at_key(
                 &t.key(k),
-                Some(v.span()),
+                v.span(),
                 format!(
                     "conflicts with {}: give exactly one of {}",
                     given[0].0,
@@ -493,7 +553,7 @@ impl Ctx<'_> {
             }
         };
         r.map(Some)
-            .map_err(|why| InputError::at_key(&key, Some(v.span()), why))
+            .map_err(|why| InputError::at_key(&key, v.span(), why))
     }
 }
 
@@ -506,12 +566,12 @@ fn coefficient<'a, 'i>(
     key: &str,
     needed: bool,
     kind: ContactType,
-) -> Result<Option<(String, &'a Val<'i>, f64)>> {
+) -> Result<Option<(String, &'a Node<'i>, f64)>> {
     if !needed {
         if let Some(v) = t.get(key) {
             return Err(InputError::at_key(
                 &t.key(key),
-                Some(v.span()),
+                v.span(),
                 format!(
                     "has no meaning for a \"{}\" contact: remove it or change the type",
                     kind.as_str()
@@ -547,18 +607,20 @@ fn lookup<'a, 'i>(
     t: &Table<'a, 'i>,
     defaults: Option<&Table<'a, 'i>>,
     key: &str,
-) -> Option<(String, &'a Val<'i>)> {
+) -> Option<(String, &'a Node<'i>)> {
     if let Some(v) = t.get(key) {
         return Some((t.key(key), v));
     }
     defaults.and_then(|d| d.get(key).map(|v| (d.key(key), v)))
 }
 
-fn expectations(t: &Table, text: &str) -> Result<Expect> {
+fn expectations(t: &Table, text: Option<&str>) -> Result<Expect> {
     t.check_keys(EXPECT_KEYS)?;
     let mut e = Expect {
         present: true,
-        line: Some(crate::error::line_column(text, t.span.start).0),
+        line: text
+            .zip(t.span.as_ref())
+            .map(|(text, span)| crate::error::line_column(text, span.start).0),
         ..Expect::default()
     };
     if let Some(v) = t.get("force_closure") {
@@ -573,7 +635,7 @@ fn expectations(t: &Table, text: &str) -> Result<Expect> {
         if !(r >= 0.0 && r.fract() == 0.0 && r <= 6.0) {
             return Err(InputError::at_key(
                 &key,
-                Some(v.span()),
+                v.span(),
                 format!("must be a whole number from 0 to 6, got {r}"),
             ));
         }
@@ -588,7 +650,7 @@ fn expectations(t: &Table, text: &str) -> Result<Expect> {
         if x < 0.0 {
             return Err(InputError::at_key(
                 &key,
-                Some(v.span()),
+                v.span(),
                 format!("must be ≥ 0, got {x}"),
             ));
         }
@@ -599,16 +661,16 @@ fn expectations(t: &Table, text: &str) -> Result<Expect> {
 
 /// A table of the document with its key path, for keyed errors.
 struct Table<'a, 'i> {
-    entries: Vec<(&'a str, Range<usize>, &'a Val<'i>)>,
+    entries: Vec<(&'a str, Option<Range<usize>>, &'a Node<'i>)>,
     path: String,
-    span: Range<usize>,
+    span: Option<Range<usize>>,
 }
 
 impl<'a, 'i> Table<'a, 'i> {
-    fn new(t: &'a DeTable<'i>, path: String, span: Range<usize>) -> Self {
+    fn new(t: &'a [document::Entry<'i>], path: String, span: Option<Range<usize>>) -> Self {
         let entries = t
             .iter()
-            .map(|(k, v)| (k.get_ref().as_ref(), k.span(), v))
+            .map(|(k, ks, v)| (k.as_ref(), ks.clone(), v))
             .collect();
         Table {
             entries,
@@ -617,7 +679,7 @@ impl<'a, 'i> Table<'a, 'i> {
         }
     }
 
-    fn get(&self, key: &str) -> Option<&'a Val<'i>> {
+    fn get(&self, key: &str) -> Option<&'a Node<'i>> {
         self.entries
             .iter()
             .find(|(k, _, _)| *k == key)
@@ -635,7 +697,7 @@ impl<'a, 'i> Table<'a, 'i> {
     fn missing(&self, key: &str, what: &str) -> InputError {
         InputError::at_key(
             &self.key(key),
-            Some(self.span.clone()),
+            self.span.clone(),
             format!("is required: {what}"),
         )
     }
@@ -651,7 +713,7 @@ impl<'a, 'i> Table<'a, 'i> {
                 };
                 let err = InputError::at_key(
                     &self.key(k),
-                    Some(span.clone()),
+                    span.clone(),
                     format!(
                         "is not a known key{}; allowed {place}: {}",
                         suggestion(k, allowed),
@@ -689,38 +751,38 @@ fn suggestion(word: &str, allowed: &[&str]) -> String {
     }
 }
 
-fn type_error(v: &Val, key: &str, wanted: &str) -> InputError {
+fn type_error(v: &Node, key: &str, wanted: &str) -> InputError {
     InputError::at_key(
         key,
-        Some(v.span()),
-        format!("must be {wanted}, got {}", v.get_ref().type_str()),
+        v.span(),
+        format!("must be {wanted}, got {}", v.type_name()),
     )
 }
 
-fn string(v: &Val, key: &str) -> Result<String> {
-    match v.get_ref() {
-        DeValue::String(s) => Ok(s.to_string()),
+fn string(v: &Node, key: &str) -> Result<String> {
+    match &v.value {
+        Value::String(s) => Ok(s.to_string()),
         _ => Err(type_error(v, key, "a string")),
     }
 }
 
-fn boolean(v: &Val, key: &str) -> Result<bool> {
-    match v.get_ref() {
-        DeValue::Boolean(b) => Ok(*b),
+fn boolean(v: &Node, key: &str) -> Result<bool> {
+    match &v.value {
+        Value::Boolean(b) => Ok(*b),
         _ => Err(type_error(v, key, "true or false")),
     }
 }
 
-fn table<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Table<'a, 'i>> {
-    match v.get_ref() {
-        DeValue::Table(t) => Ok(Table::new(t, key.to_string(), v.span())),
+fn table<'a, 'i>(v: &'a Node<'i>, key: &str) -> Result<Table<'a, 'i>> {
+    match &v.value {
+        Value::Table(t) => Ok(Table::new(t, key.to_string(), v.span())),
         _ => Err(type_error(v, key, "a table")),
     }
 }
 
 /// `[[contact]]` tables (or an inline array of tables), keyed `contact[i]` from 0.
-fn array_of_tables<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Vec<Table<'a, 'i>>> {
-    let DeValue::Array(items) = v.get_ref() else {
+fn array_of_tables<'a, 'i>(v: &'a Node<'i>, key: &str) -> Result<Vec<Table<'a, 'i>>> {
+    let Value::Array(items) = &v.value else {
         return Err(type_error(
             v,
             key,
@@ -735,63 +797,47 @@ fn array_of_tables<'a, 'i>(v: &'a Val<'i>, key: &str) -> Result<Vec<Table<'a, 'i
 }
 
 /// A finite number (integers are accepted); NaN and infinity are refused.
-fn number(v: &Val, key: &str) -> Result<f64> {
+fn number(v: &Node, key: &str) -> Result<f64> {
     number_at(v, || key.to_string())
 }
 
 /// [`number`] with the key path made only when there is an error to report.
-fn number_at(v: &Val, key: impl Fn() -> String) -> Result<f64> {
-    let x = match v.get_ref() {
-        DeValue::Float(f) => f.as_str().parse::<f64>().ok(),
-        DeValue::Integer(i) => i64::from_str_radix(i.as_str(), i.radix())
-            .map(|n| n as f64)
-            .ok()
-            .or_else(|| {
-                (i.radix() == 10)
-                    .then(|| i.as_str().parse::<f64>().ok())
-                    .flatten()
-            }),
-        _ => return Err(type_error(v, &key(), "a number")),
+fn number_at(v: &Node, key: impl Fn() -> String) -> Result<f64> {
+    let Value::Number { raw, value } = &v.value else {
+        return Err(type_error(v, &key(), "a number"));
     };
-    match x {
-        Some(x) if x.is_finite() => Ok(x),
+    match value {
+        Some(x) if x.is_finite() => Ok(*x),
         _ => Err(InputError::at_key(
             &key(),
-            Some(v.span()),
-            format!(
-                "must be a finite number, got {}",
-                match v.get_ref() {
-                    DeValue::Float(f) => f.as_str().to_string(),
-                    DeValue::Integer(i) => i.as_str().to_string(),
-                    _ => String::new(),
-                }
-            ),
+            v.span(),
+            format!("must be a finite number, got {raw}"),
         )),
     }
 }
 
-fn positive(v: &Val, key: &str) -> Result<f64> {
+fn positive(v: &Node, key: &str) -> Result<f64> {
     let x = number(v, key)?;
     if x > 0.0 {
         Ok(x)
     } else {
         Err(InputError::at_key(
             key,
-            Some(v.span()),
+            v.span(),
             format!("must be > 0, got {x}"),
         ))
     }
 }
 
 /// An array of exactly `n` numbers.
-fn vector(v: &Val, key: &str, n: usize) -> Result<Vec<f64>> {
-    let DeValue::Array(items) = v.get_ref() else {
+fn vector(v: &Node, key: &str, n: usize) -> Result<Vec<f64>> {
+    let Value::Array(items) = &v.value else {
         return Err(type_error(v, key, &format!("an array of {n} numbers")));
     };
     if items.len() != n {
         return Err(InputError::at_key(
             key,
-            Some(v.span()),
+            v.span(),
             format!("must be an array of {n} numbers, got {}", items.len()),
         ));
     }
@@ -803,15 +849,15 @@ fn vector(v: &Val, key: &str, n: usize) -> Result<Vec<f64>> {
 }
 
 /// An n×n matrix written as n rows of n numbers.
-fn matrix(v: &Val, key: &str, n: usize) -> Result<Vec<Vec<f64>>> {
+fn matrix(v: &Node, key: &str, n: usize) -> Result<Vec<Vec<f64>>> {
     let wanted = format!("{n} rows of {n} numbers ({n}×{n}, row by row)");
-    let DeValue::Array(rows) = v.get_ref() else {
+    let Value::Array(rows) = &v.value else {
         return Err(type_error(v, key, &wanted));
     };
     if rows.len() != n {
         return Err(InputError::at_key(
             key,
-            Some(v.span()),
+            v.span(),
             format!("must be {wanted}, got {} rows", rows.len()),
         ));
     }
