@@ -296,17 +296,11 @@ impl Job {
                 }
             }
             Job::Record { source, line, text } => {
-                match crate::input::parse_json_grasp(&text, line, settings) {
-                    Ok(grasp) => Loaded {
-                        source,
-                        id: grasp.id.clone(),
-                        result: Ok(grasp),
-                    },
-                    Err((id, e)) => Loaded {
-                        source,
-                        id,
-                        result: Err(e.into()),
-                    },
+                let (id, result) = crate::input::parse_json_grasp(&text, line, settings);
+                Loaded {
+                    source,
+                    id,
+                    result: result.map_err(Error::from),
                 }
             }
             Job::Failed { source, error } => Loaded {
@@ -488,4 +482,50 @@ impl Analysed {
             Err(e) => Record::Error(ErrorRecord::new(&self.source, self.id.as_ref(), e)),
         }
     }
+}
+
+/// `grasp analyze`: every entry's records in input order on `out` (indented if `pretty`),
+/// analysed and serialised in parallel a chunk at a time, a human line on `err` for every
+/// error record (write errors on `err` are ignored: stdout carries the records).
+pub fn analyze(
+    entries: Vec<Entry>,
+    input: InputFormat,
+    options: &Options,
+    pretty: bool,
+    pool: &rayon::ThreadPool,
+    out: &mut dyn io::Write,
+    err: &mut dyn io::Write,
+) -> io::Result<ExitStatus> {
+    let mut bad = false;
+    for_each_ordered(
+        pool,
+        jobs(entries, input),
+        512,
+        |job| {
+            let analysed = Analysed::run(job, options);
+            let record = analysed.record();
+            let line = if pretty {
+                serde_json::to_string_pretty(&record)
+            } else {
+                serde_json::to_string(&record)
+            };
+            let human = match &record {
+                Record::Error(e) => Some(e.human()),
+                Record::Report(_) => None,
+            };
+            (line, human)
+        },
+        |(line, human)| -> io::Result<()> {
+            if let Some(h) = human {
+                bad = true;
+                let _ = writeln!(err, "{h}");
+            }
+            writeln!(out, "{}", line?)
+        },
+    )?;
+    Ok(if bad {
+        ExitStatus::Error
+    } else {
+        ExitStatus::Success
+    })
 }

@@ -6,7 +6,7 @@ use std::io::{self, IsTerminal, Write};
 use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser, Subcommand};
-use grasp::batch::{self, Analysed, InputFormat};
+use grasp::batch::{self, InputFormat};
 use grasp::check::{self, CheckOptions, ExitStatus, Format};
 use grasp::{Options, QualityRequest, Settings};
 
@@ -353,40 +353,17 @@ fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {
     let entries = batch::collect(&args.paths);
     let stdout = io::stdout();
     let mut out = io::BufWriter::new(stdout.lock());
-    let mut bad = false;
-    // Analysed and serialised in parallel, printed in input order.
-    batch::for_each_ordered(
+    let status = batch::analyze(
+        entries,
+        args.input.into(),
+        &options,
+        args.pretty,
         &pool,
-        batch::jobs(entries, args.input.into()),
-        512,
-        |entry| {
-            let analysed = Analysed::run(entry, &options);
-            let record = analysed.record();
-            let line = if args.pretty {
-                serde_json::to_string_pretty(&record)
-            } else {
-                serde_json::to_string(&record)
-            };
-            let human = match &record {
-                grasp::report::Record::Error(e) => Some(e.human()),
-                grasp::report::Record::Report(_) => None,
-            };
-            (line, human)
-        },
-        |(line, human)| -> io::Result<()> {
-            if let Some(h) = human {
-                bad = true;
-                let _ = writeln!(io::stderr(), "{h}");
-            }
-            writeln!(out, "{}", line?)
-        },
+        &mut out,
+        &mut io::stderr(),
     )?;
     out.flush()?;
-    Ok(if bad {
-        ExitStatus::Error
-    } else {
-        ExitStatus::Success
-    })
+    Ok(status)
 }
 
 #[cfg(test)]

@@ -106,50 +106,56 @@ fn parse_toml(text: &str, settings: &Settings) -> Result<Grasp> {
 }
 
 /// Parse and validate one JSON Lines record: a JSON object with the keys of the TOML
-/// format plus an optional `id` (a string or an integer), which comes back with the grasp
-/// or the error. `line` is the record's line, which every error carries.
+/// format plus an optional `id` (a string or an integer), returned beside the result so
+/// that an error can carry it too. `line` is the record's line, which every error carries.
 pub fn parse_json_grasp(
     text: &str,
     line: usize,
     settings: &Settings,
-) -> std::result::Result<Grasp, (Option<Id>, InputError)> {
+) -> (Option<Id>, Result<Grasp>) {
     let at_line = |mut e: InputError, column: Option<usize>| {
         e.line = Some(line);
         e.column = column;
         e
     };
-    let doc = document::from_json(text).map_err(|(message, column)| {
-        (
-            None,
-            at_line(InputError::new(format!("invalid JSON: {message}")), column),
-        )
-    })?;
+    let doc = match document::from_json(text) {
+        Ok(doc) => doc,
+        Err((message, column)) => {
+            let e = InputError::new(format!("invalid JSON: {message}"));
+            return (None, Err(at_line(e, column)));
+        }
+    };
     let id = match &doc.value {
         Value::Table(entries) => entries
             .iter()
             .find(|(k, _, _)| k == "id")
-            .map(|(_, _, v)| match &v.value {
-                Value::String(s) => Ok(Id::Text(s.to_string())),
-                Value::Number { value: Some(x), .. }
-                    if x.fract() == 0.0 && x.abs() < 9.007_199_254_740_992e15 =>
-                {
-                    Ok(Id::Integer(*x as i64))
-                }
-                _ => Err(InputError::at_key(
-                    "id",
-                    None,
-                    format!("must be a string or an integer, got {}", v.type_name()),
-                )),
-            })
-            .transpose()
-            .map_err(|e| (None, at_line(e, None)))?,
+            .map(|(_, _, v)| v),
         _ => None,
     };
-    let mut grasp = walk(&doc, None, id.clone(), settings).map_err(|e| (id, at_line(e, None)))?;
-    if grasp.expect.present {
-        grasp.expect.line = Some(line);
-    }
-    Ok(grasp)
+    let id = match id.map(|v| (v, &v.value)) {
+        None => None,
+        Some((_, Value::String(s))) => Some(Id::Text(s.to_string())),
+        Some((_, Value::Number { value: Some(x), .. }))
+            if x.fract() == 0.0 && x.abs() < 9.007_199_254_740_992e15 =>
+        {
+            Some(Id::Integer(*x as i64))
+        }
+        Some((v, _)) => {
+            let e = InputError::at_key(
+                "id",
+                None,
+                format!("must be a string or an integer, got {}", v.type_name()),
+            );
+            return (None, Err(at_line(e, None)));
+        }
+    };
+    let result = walk(&doc, None, id.clone(), settings).map(|mut grasp| {
+        if grasp.expect.present {
+            grasp.expect.line = Some(line);
+        }
+        grasp
+    });
+    (id, result.map_err(|e| at_line(e, None)))
 }
 
 /// The validation walk over a document, whichever reader made it. `text` (TOML) gives the

@@ -11,5 +11,6 @@ mod conformance;
 mod invariance;
 mod loads;
 mod quality;
+mod scripting;
 mod textbook;
 mod trust;

@@ -11,6 +11,8 @@ use serde::Deserialize;
 pub struct Rec {
     pub schema_version: u32,
     pub source: String,
+    /// Only for JSON Lines records.
+    pub id: Option<serde_json::Value>,
     pub name: Option<String>,
     pub space: String,
     pub wrench_dim: usize,
@@ -105,6 +107,7 @@ pub struct ExpectRec {
 pub struct ErrRec {
     pub schema_version: u32,
     pub source: String,
+    pub id: Option<serde_json::Value>,
     pub error: ErrDetail,
 }
 
