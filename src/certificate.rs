@@ -153,6 +153,50 @@ pub fn check_unresisted(
     Ok(())
 }
 
+/// A unit wrench w certifies that no friction suffices: at unbounded friction each cone is
+/// the half-space f_n ≥ 0, so w · G_i f ≥ 0 for all of them needs a = G_iᵀ w zero on the
+/// tangential and torsion columns (to `tol` relative, as for a rank-deficient grasp) and
+/// a_n ≥ 0.
+pub fn check_unresisted_unbounded(map: &GraspMap, w: &[f64], tol: f64) -> Result<(), Defect> {
+    if !w.iter().all(|x| x.is_finite()) {
+        return Err(Defect::NotFinite);
+    }
+    let norm = vector::norm(w);
+    if !((norm - 1.0).abs() <= tol) {
+        return Err(Defect::NotUnit { norm });
+    }
+    let d = map.space.dim();
+    let (wf, wt) = (vector::norm(&w[..d]), vector::norm(&w[d..]));
+    for (i, model) in map.models.iter().enumerate() {
+        for (j, col) in map.range(i).enumerate() {
+            let value: f64 = (0..w.len()).map(|r| map.g[(r, col)] * w[r]).sum();
+            if j == model.normal_index() {
+                if !(value >= 0.0) {
+                    return Err(Defect::Resisted {
+                        contact: i,
+                        slack: value,
+                    });
+                }
+                continue;
+            }
+            let allowed = tol
+                * if Some(j) == model.torsion_index() {
+                    wt
+                } else {
+                    wf + map.levers[i] * wt
+                };
+            if !(value.abs() <= allowed) {
+                return Err(Defect::NotInLeftNullSpace {
+                    column: col,
+                    value,
+                    allowed,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Contact forces f balance the load w (G f + w = 0 to `tol` relative), lie in every cone
 /// and under every limit to `cone_tol` · `peak` (theory §6), and attain `peak`.
 pub fn check_balance(

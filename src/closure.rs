@@ -211,6 +211,88 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     })
 }
 
+/// The intrinsic margin program at this map's coefficients, with each certificate tried
+/// whatever the margin (no tolerance band): what a search over coefficients needs, where
+/// margins near zero are the point. A certificate is given only if it passes its check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Probe {
+    /// The intrinsic margin (None: no internal force exists at all).
+    pub margin: Option<f64>,
+    /// A checked internal force (file units): the grasp is force-closure.
+    pub internal_force: Option<Vec<f64>>,
+    /// A checked unresisted wrench (file units): it is not.
+    pub unresisted_wrench: Option<Vec<f64>>,
+}
+
+/// See [`Probe`]. The grasp must have full rank (a rank-deficient one needs no search).
+pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, SolverError> {
+    let snap = settings.certificate_snap;
+    let tol = settings.certificate_tolerance;
+    let unresisted = |u: &[f64]| {
+        let w = map.intrinsic_dual_to_file(u, snap);
+        certificate::check_unresisted(map, &w, false, tol)
+            .is_ok()
+            .then_some(w)
+    };
+    let normals: Vec<f64> = {
+        let mut n = vec![0.0; map.columns()];
+        for i in 0..map.models.len() {
+            n[map.normal_column(i)] = 1.0;
+        }
+        n
+    };
+    let (residual, w) = rank.svd.row_space(&normals, rank.rank);
+    if residual <= settings.internal_force_tolerance {
+        return Ok(Probe {
+            margin: None,
+            internal_force: None,
+            unresisted_wrench: unresisted(&w),
+        });
+    }
+    let (program, _) = margin_program(map, 1.0);
+    let mut last = None;
+    for attempt in [Attempt::Fast, Attempt::Careful] {
+        let m = match solve_margin(map, &program, settings, attempt) {
+            Ok(m) => m,
+            Err(f) => {
+                last = Some(f);
+                continue;
+            }
+        };
+        let s = m.optimum.as_ref().map(|(s, _)| *s);
+        let internal_force = match &m.optimum {
+            Some((s, f)) if *s > 0.0 => {
+                let f = internal_force(map, rank, f, snap);
+                certificate::check_internal_force(map, &f, tol)
+                    .is_ok()
+                    .then_some(f)
+            }
+            _ => None,
+        };
+        let unresisted_wrench = match s {
+            Some(s) if s > 0.0 => None,
+            _ => unresisted(&m.dual),
+        };
+        let found = internal_force.is_some() || unresisted_wrench.is_some();
+        if found || attempt == Attempt::Careful {
+            return Ok(Probe {
+                margin: s,
+                internal_force,
+                unresisted_wrench,
+            });
+        }
+    }
+    let f = last.unwrap_or(Failure {
+        status: "no attempt".into(),
+        iterations: 0,
+    });
+    Err(SolverError {
+        program: Which::Margin,
+        status: f.status,
+        iterations: f.iterations,
+    })
+}
+
 /// The maximising internal force in file units, with its balance residual removed: the
 /// least-norm correction onto G_c f = 0, then Σ f_normal = 1 again.
 fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64], snap: f64) -> Vec<f64> {

@@ -185,6 +185,19 @@ impl GraspMap {
         self.offsets[i]..self.offsets[i + 1]
     }
 
+    /// The same grasp with every friction coefficient (μ and γ) multiplied by `scale`: G is
+    /// unchanged, the cones nest as `scale` grows.
+    pub fn with_friction_scale(&self, scale: f64) -> GraspMap {
+        GraspMap {
+            models: self
+                .models
+                .iter()
+                .map(|m| m.scaled_friction(scale))
+                .collect(),
+            ..self.clone()
+        }
+    }
+
     /// The models with torsion measured as τ/L (quality, theory §5).
     pub fn models_l(&self) -> Vec<ContactModel> {
         self.models

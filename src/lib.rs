@@ -20,6 +20,7 @@ pub mod closure;
 pub mod contact;
 pub mod error;
 pub mod frames;
+pub mod friction;
 pub mod grasp_map;
 pub mod hull;
 pub mod input;
@@ -27,6 +28,7 @@ pub mod loads;
 pub mod model;
 pub mod quality;
 pub mod report;
+pub mod robust;
 pub mod schema;
 pub mod settings;
 pub mod socp;
@@ -47,6 +49,10 @@ pub struct Analysis {
     /// One per `[[load]]`, in order.
     pub loads: Vec<loads::Hold>,
     pub quality: Option<quality::Quality>,
+    /// With `Options::friction`.
+    pub friction: Option<friction::Friction>,
+    /// When the grasp has an `[uncertainty]` table.
+    pub robust: Option<robust::Robust>,
 }
 
 /// Decode and validate one grasp file. Never panics on bad input.
@@ -91,11 +97,31 @@ pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
             &settings.epsilon,
         )
     });
+    let friction = options
+        .friction
+        .then(|| friction::min_friction(&map, &rank, settings))
+        .transpose()?;
+    let robust = grasp
+        .uncertainty
+        .as_ref()
+        .map(|u| {
+            robust::robust(
+                grasp,
+                u,
+                options.samples.unwrap_or(u.samples),
+                options.seed.unwrap_or(u.seed),
+                options.quality.is_some(),
+                settings,
+            )
+        })
+        .transpose()?;
     Ok(Analysis {
         map,
         rank,
         closure,
         loads,
         quality,
+        friction,
+        robust,
     })
 }

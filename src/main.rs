@@ -103,6 +103,8 @@ struct CheckArgs {
     color: ColorWhen,
     #[command(flatten)]
     jobs: JobsArg,
+    #[command(flatten)]
+    sampling: SamplingArgs,
     /// Relative gap at which ε stops, for files that expect min_epsilon
     #[arg(long, value_name = "TOL", default_value_t = Settings::default().epsilon.tolerance, value_parser = positive_f64)]
     epsilon_tolerance: f64,
@@ -199,6 +201,22 @@ struct AnalyzeArgs {
     jobs: JobsArg,
     #[command(flatten)]
     quality: QualityArgs,
+    /// Add the `friction` object: the least factor on every μ and γ that still closes, with
+    /// a certificate at each end of its bracket
+    #[arg(long)]
+    friction: bool,
+    #[command(flatten)]
+    sampling: SamplingArgs,
+}
+
+#[derive(clap::Args)]
+struct SamplingArgs {
+    /// Samples for files with an [uncertainty] table (overrides its `samples`)
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=grasp::input::MAX_SAMPLES))]
+    samples: Option<u64>,
+    /// Seed of the noise for files with an [uncertainty] table (overrides its `seed`)
+    #[arg(long, value_name = "S", value_parser = clap::value_parser!(u64).range(0..=(1u64 << 53)))]
+    seed: Option<u64>,
 }
 
 #[derive(clap::Args)]
@@ -300,6 +318,8 @@ fn check(args: CheckArgs) -> io::Result<ExitStatus> {
     let mut options = CheckOptions::default();
     options.settings.epsilon.tolerance = args.epsilon_tolerance;
     options.quality.linf = format.prints_quality();
+    options.samples = args.sampling.samples.map(|n| n as usize);
+    options.seed = args.sampling.seed;
     let entries = batch::collect(&args.paths);
     let pool = worker_pool(&args.jobs)?;
     let total = entries.len();
@@ -348,7 +368,10 @@ fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {
     if !stdin_once(&args.paths) {
         return usage("`-` (standard input) can be given only once");
     }
-    let options = args.quality.options();
+    let mut options = args.quality.options();
+    options.friction = args.friction;
+    options.samples = args.sampling.samples.map(|n| n as usize);
+    options.seed = args.sampling.seed;
     let pool = worker_pool(&args.jobs)?;
     let entries = batch::collect(&args.paths);
     let stdout = io::stdout();

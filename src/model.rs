@@ -19,7 +19,23 @@ pub struct Grasp {
     pub object_pose: IsometryMatrix3<f64>,
     pub contacts: Vec<Contact>,
     pub loads: Vec<Load>,
+    /// `[uncertainty]`: noise to sample the grasp under.
+    pub uncertainty: Option<Uncertainty>,
     pub expect: Expect,
+}
+
+/// The noise model of `[uncertainty]`: independent noise on each contact (README,
+/// "The odds under noise").
+#[derive(Debug, Clone, PartialEq)]
+pub struct Uncertainty {
+    /// σ of isotropic Gaussian noise on each contact position (a length, object frame).
+    pub position: f64,
+    /// σ of the normal's turn, in radians.
+    pub normal: f64,
+    /// σ of lognormal noise on μ and γ.
+    pub mu: f64,
+    pub samples: usize,
+    pub seed: u64,
 }
 
 /// A JSON Lines record's `id`: a string or an integer, as written.
@@ -69,6 +85,10 @@ pub struct Expect {
     pub min_margin: Option<f64>,
     pub min_epsilon: Option<f64>,
     pub holds: Option<bool>,
+    /// `friction.min_scale.upper` at most this.
+    pub max_friction_scale: Option<f64>,
+    /// `robust.interval`'s lower end at least this.
+    pub min_force_closure_probability: Option<f64>,
 }
 
 impl Grasp {

@@ -14,6 +14,7 @@ use serde::Serialize;
 use crate::closure::{Reason, Verdict};
 use crate::contact::Space;
 use crate::error::{Error, ErrorKind};
+use crate::friction::FrictionReason;
 use crate::loads::{Hold, LoadReason};
 use crate::model::{Grasp, Id};
 use crate::quality::{Epsilon, Quality};
@@ -49,6 +50,59 @@ pub struct Report<'a> {
     pub loads: Vec<LoadRecord<'a>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub quality: Option<QualityRecord<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub friction: Option<FrictionRecord<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustRecord<'a>>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Bracket {
+    pub lower: f64,
+    pub upper: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct FrictionRecord<'a> {
+    pub min_scale: Option<Bracket>,
+    pub min_mu: Option<f64>,
+    pub internal_force: Option<&'a [f64]>,
+    pub unresisted_wrench: Option<&'a [f64]>,
+    pub reason: Option<&'static str>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct RobustRecord<'a> {
+    pub samples: usize,
+    pub seed: u64,
+    pub force_closure_probability: f64,
+    pub interval: [f64; 2],
+    pub margin: Option<StatsRecord>,
+    pub loads: Vec<LoadOddsRecord<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon_l1: Option<EpsilonStatsRecord>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct StatsRecord {
+    pub mean: f64,
+    pub p05: f64,
+    pub p50: f64,
+    pub p95: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct EpsilonStatsRecord {
+    pub mean: f64,
+    pub p05: f64,
+    pub p50: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct LoadOddsRecord<'a> {
+    pub name: Option<&'a str>,
+    pub hold_probability: f64,
+    pub interval: [f64; 2],
 }
 
 #[derive(Debug, Serialize)]
@@ -314,7 +368,49 @@ impl<'a> Report<'a> {
             },
             loads,
             quality: analysis.quality.as_ref().map(QualityRecord::new),
+            friction: analysis.friction.as_ref().map(|f| FrictionRecord {
+                min_scale: f.min_scale.map(|(lower, upper)| Bracket { lower, upper }),
+                min_mu: f.min_mu,
+                internal_force: f.internal_force.as_deref(),
+                unresisted_wrench: f.unresisted_wrench.as_deref(),
+                reason: f.reason.map(friction_reason_name),
+            }),
+            robust: analysis.robust.as_ref().map(|r| RobustRecord {
+                samples: r.samples,
+                seed: r.seed,
+                force_closure_probability: r.force_closure_probability,
+                interval: [r.interval.0, r.interval.1],
+                margin: r.margin.as_ref().map(|m| StatsRecord {
+                    mean: m.mean,
+                    p05: m.p05,
+                    p50: m.p50,
+                    p95: m.p95,
+                }),
+                loads: grasp
+                    .loads
+                    .iter()
+                    .zip(&r.loads)
+                    .map(|(load, odds)| LoadOddsRecord {
+                        name: load.name.as_deref(),
+                        hold_probability: odds.hold_probability,
+                        interval: [odds.interval.0, odds.interval.1],
+                    })
+                    .collect(),
+                epsilon_l1: r.epsilon_l1.as_ref().map(|e| EpsilonStatsRecord {
+                    mean: e.mean,
+                    p05: e.p05,
+                    p50: e.p50,
+                }),
+            }),
         }
+    }
+}
+
+/// `friction.reason`.
+pub fn friction_reason_name(reason: FrictionReason) -> &'static str {
+    match reason {
+        FrictionReason::FrictionlessClosure => "frictionless-closure",
+        FrictionReason::NeverForceClosure => "never-force-closure",
     }
 }
 

@@ -109,6 +109,12 @@ pub struct Options {
     pub settings: Settings,
     /// The `quality` object (theory §5), when asked for.
     pub quality: Option<QualityRequest>,
+    /// The `friction` object: the least friction that closes.
+    pub friction: bool,
+    /// Overrides of `[uncertainty]`'s `samples` and `seed` (a file with that table always
+    /// gets its `robust` object).
+    pub samples: Option<usize>,
+    pub seed: Option<u64>,
 }
 
 /// Which quality measures to compute.

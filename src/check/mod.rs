@@ -27,6 +27,9 @@ pub struct CheckOptions {
     pub settings: Settings,
     /// The quality computed for files that expect `min_epsilon`.
     pub quality: QualityRequest,
+    /// Overrides of `[uncertainty]`'s `samples` and `seed`.
+    pub samples: Option<usize>,
+    pub seed: Option<u64>,
 }
 
 /// What became of one file (or JSON Lines record).
@@ -59,6 +62,8 @@ pub struct Checked {
     pub min_margin: Option<f64>,
     pub min_epsilon: Option<f64>,
     pub holds: Option<bool>,
+    pub max_friction_scale: Option<f64>,
+    pub min_force_closure_probability: Option<f64>,
 }
 
 impl FileResult {
@@ -69,6 +74,9 @@ impl FileResult {
             let analysis_options = Options {
                 settings: options.settings.clone(),
                 quality: grasp.expect.min_epsilon.map(|_| options.quality),
+                friction: grasp.expect.max_friction_scale.is_some(),
+                samples: options.samples,
+                seed: options.seed,
             };
             crate::analyze(&grasp, &analysis_options).map(|a| (grasp, a))
         });
@@ -123,6 +131,8 @@ pub fn compare(grasp: &Grasp, a: &Analysis) -> (Vec<String>, Checked) {
         min_margin: expect.min_margin,
         min_epsilon: expect.min_epsilon,
         holds: expect.holds,
+        max_friction_scale: expect.max_friction_scale,
+        min_force_closure_probability: expect.min_force_closure_probability,
     };
     if !expect.present {
         checked.force_closure = Some(true);
@@ -203,6 +213,34 @@ pub fn compare(grasp: &Grasp, a: &Analysis) -> (Vec<String>, Checked) {
             ));
         } else if !want && dropped.is_empty() {
             failures.push("expected holds = false, got true (every load is held)".to_string());
+        }
+    }
+    if let (Some(want), Some(f)) = (checked.max_friction_scale, &a.friction) {
+        match f.min_scale {
+            Some((_, upper)) if upper <= want => {}
+            Some((lower, upper)) => failures.push(format!(
+                "expected friction scale ≤ {}, got {} (closes from λ in [{}, {}])",
+                num(want),
+                num(upper),
+                num(lower),
+                num(upper)
+            )),
+            None => failures.push(format!(
+                "expected friction scale ≤ {}, got none (no friction suffices)",
+                num(want)
+            )),
+        }
+    }
+    if let (Some(want), Some(r)) = (checked.min_force_closure_probability, &a.robust) {
+        if r.interval.0 < want {
+            failures.push(format!(
+                "expected force-closure probability ≥ {}, got {} (95 % interval [{}, {}], {} samples)",
+                num(want),
+                num(r.force_closure_probability),
+                num(r.interval.0),
+                num(r.interval.1),
+                r.samples
+            ));
         }
     }
     (failures, checked)

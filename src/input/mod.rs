@@ -17,7 +17,7 @@ use document::{Node, Value};
 use crate::contact::{ContactModel, ContactType, Space};
 use crate::error::InputError;
 use crate::frames;
-use crate::model::{Contact, Expect, Grasp, Id, Load};
+use crate::model::{Contact, Expect, Grasp, Id, Load, Uncertainty};
 use crate::settings::Settings;
 
 type Result<T> = std::result::Result<T, InputError>;
@@ -26,8 +26,16 @@ type Result<T> = std::result::Result<T, InputError>;
 pub const MAX_INPUT_BYTES: usize = 64 << 20;
 
 const TOP_KEYS: &[&str] = &[
-    "name", "space", "object", "defaults", "contact", "load", "expect",
+    "name",
+    "space",
+    "object",
+    "defaults",
+    "contact",
+    "load",
+    "uncertainty",
+    "expect",
 ];
+const UNCERTAINTY_KEYS: &[&str] = &["position", "normal", "mu", "samples", "seed"];
 const OBJECT_KEYS: &[&str] = &[
     "position",
     "quaternion",
@@ -56,6 +64,8 @@ const EXPECT_KEYS: &[&str] = &[
     "min_margin",
     "min_epsilon",
     "holds",
+    "max_friction_scale",
+    "min_force_closure_probability",
 ];
 
 /// Words people write for a key that the format spells otherwise.
@@ -232,10 +242,23 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
         }
     }
 
+    let uncertainty = match root.get("uncertainty") {
+        Some(v) => Some(uncertainty(&table(v, "uncertainty")?)?),
+        None => None,
+    };
+
     let expect = match root.get("expect") {
         Some(v) => {
             let t = table(v, "expect")?;
             let e = expectations(&t, text)?;
+            if let (Some(_), None) = (e.min_force_closure_probability, &uncertainty) {
+                return Err(InputError::at_key(
+                    &t.key("min_force_closure_probability"),
+                    t.get("min_force_closure_probability")
+                        .and_then(|v| v.span()),
+                    "needs an [uncertainty] table to sample",
+                ));
+            }
             if let (Some(_), true) = (e.holds, loads.is_empty()) {
                 return Err(InputError::at_key(
                     &t.key("holds"),
@@ -256,6 +279,7 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
         object_pose,
         contacts,
         loads,
+        uncertainty,
         expect,
     })
 }
@@ -662,7 +686,71 @@ fn expectations(t: &Table, text: Option<&str>) -> Result<Expect> {
         }
         e.min_epsilon = Some(x);
     }
+    if let Some(v) = t.get("max_friction_scale") {
+        e.max_friction_scale = Some(positive(v, &t.key("max_friction_scale"))?);
+    }
+    if let Some(v) = t.get("min_force_closure_probability") {
+        let key = t.key("min_force_closure_probability");
+        let x = number(v, &key)?;
+        if !(0.0..=1.0).contains(&x) {
+            return Err(InputError::at_key(
+                &key,
+                v.span(),
+                format!("must be a probability from 0 to 1, got {x}"),
+            ));
+        }
+        e.min_force_closure_probability = Some(x);
+    }
     Ok(e)
+}
+
+/// The largest `samples` accepted (each sample is one analysis).
+pub const MAX_SAMPLES: u64 = 10_000_000;
+
+/// `[uncertainty]`: noise scales (≥ 0) and the sampling's size and seed.
+fn uncertainty(t: &Table) -> Result<Uncertainty> {
+    t.check_keys(UNCERTAINTY_KEYS)?;
+    let scale = |key: &str, what: &str| -> Result<f64> {
+        match t.get(key) {
+            None => Ok(0.0),
+            Some(v) => {
+                let x = number(v, &t.key(key))?;
+                if x < 0.0 {
+                    return Err(InputError::at_key(
+                        &t.key(key),
+                        v.span(),
+                        format!("must be ≥ 0 ({what}), got {x}"),
+                    ));
+                }
+                Ok(x)
+            }
+        }
+    };
+    let whole = |key: &str, default: u64, range: std::ops::RangeInclusive<u64>| -> Result<u64> {
+        let Some(v) = t.get(key) else {
+            return Ok(default);
+        };
+        let x = number(v, &t.key(key))?;
+        if x.fract() != 0.0 || x < *range.start() as f64 || x > *range.end() as f64 {
+            return Err(InputError::at_key(
+                &t.key(key),
+                v.span(),
+                format!(
+                    "must be a whole number from {} to {}, got {x}",
+                    range.start(),
+                    range.end()
+                ),
+            ));
+        }
+        Ok(x as u64)
+    };
+    Ok(Uncertainty {
+        position: scale("position", "σ of the position noise, a length")?,
+        normal: scale("normal", "σ of the normal noise, in radians")?,
+        mu: scale("mu", "σ of the lognormal friction noise")?,
+        samples: whole("samples", 1000, 1..=MAX_SAMPLES)? as usize,
+        seed: whole("seed", 0, 0..=(1 << 53))?,
+    })
 }
 
 /// A table of the document with its key path, for keyed errors.

@@ -321,16 +321,34 @@ fn every_grasp_file_matches_the_input_schema_and_bad_keys_do_not() {
 fn every_report_and_error_record_matches_the_report_schema() {
     let out = run(&["schema", "report"], "");
     let v = validator(std::str::from_utf8(&out.stdout).unwrap());
-    let mut args = vec!["analyze", "--quality", "--friction-cone-edges", "6"];
+    let mut args = vec![
+        "analyze",
+        "--quality",
+        "--friction-cone-edges",
+        "6",
+        "--friction",
+        "--samples",
+        "40",
+    ];
     let files: Vec<String> = corpus().iter().map(|f| f.display().to_string()).collect();
     args.extend(files.iter().map(String::as_str));
     args.extend([
         "tests/conformance/bad/negative-mu.toml",
         "tests/conformance/bad/syntax-error.toml",
         "no/such/file.toml",
+        "-",
     ]);
-    let recs = lines(&run(&args, "").stdout);
-    assert_eq!(recs.len(), files.len() + 3);
+    // (stdin: a grasp with an [uncertainty] table, for the robust object)
+    let noisy = std::fs::read_to_string(root().join("grasps/three-finger.toml"))
+        .unwrap()
+        .replace(
+            "[expect]",
+            "[uncertainty]\nnormal = 0.3\nmu = 0.1\n\n[expect]",
+        );
+    let recs = lines(&run(&args, &noisy).stdout);
+    assert_eq!(recs.len(), files.len() + 4);
+    assert!(recs.last().unwrap()["robust"].is_object());
+    assert!(recs[0]["friction"].is_object());
     for r in &recs {
         assert_valid(&v, r, r["source"].as_str().unwrap());
     }
