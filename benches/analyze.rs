@@ -66,7 +66,7 @@ fn parts(c: &mut Criterion) {
         let text = sphere_grasp(k, "point-with-friction");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
-        let (prog, _) = margin_program(&map, 1.0);
+        let (prog, _) = margin_program(&map, 1.0, grasp::program::Formulation::Plain);
         let r = rank(&map, &settings);
         g.bench_function(BenchmarkId::new("parse", k), |b| {
             b.iter(|| grasp::input::parse_grasp(black_box(&text), &settings))
@@ -126,9 +126,59 @@ fn quality(c: &mut Criterion) {
     g.finish();
 }
 
+/// µs per noise sample against µs per file (`robust`), and the friction search.
+fn headroom_and_odds(c: &mut Criterion) {
+    let settings = Settings::default();
+    let mut g = c.benchmark_group("robust");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/grasps/three-finger.toml"
+    ))
+    .unwrap();
+    let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+    let noise = grasp::model::Uncertainty {
+        position: 0.002,
+        normal: 0.087,
+        mu: 0.1,
+        samples: 1000,
+        seed: 0,
+    };
+    let options = Options::default();
+    g.bench_function("file", |b| {
+        b.iter(|| line(black_box(text.as_bytes()), &options))
+    });
+    // One sample, on one thread: perturb, G, rank, closure, both loads.
+    let one = grasp::settings::Settings::default();
+    g.bench_function("sample", |b| {
+        let pool = grasp::batch::pool(Some(1)).unwrap();
+        b.iter(|| pool.install(|| grasp::robust::robust(&grasp, &noise, 1, 0, false, &one)))
+    });
+    g.sample_size(10);
+    g.bench_function("1000_samples_2_threads", |b| {
+        let pool = grasp::batch::pool(Some(2)).unwrap();
+        b.iter(|| pool.install(|| grasp::robust::robust(&grasp, &noise, 1000, 0, false, &one)))
+    });
+    g.finish();
+    let mut g = c.benchmark_group("friction");
+    for (name, file) in [
+        ("three-finger", "three-finger.toml"),
+        ("planar-rectangle", "planar-rectangle.toml"),
+    ] {
+        let text = std::fs::read_to_string(format!("{}/grasps/{file}", env!("CARGO_MANIFEST_DIR")))
+            .unwrap();
+        let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+        let map = GraspMap::new(&grasp).unwrap();
+        let r = rank(&map, &settings);
+        g.bench_function(name, |b| {
+            b.iter(|| grasp::friction::min_friction(black_box(&map), &r, &settings))
+        });
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = whole, parts, loads, quality
+    targets = whole, parts, loads, quality, headroom_and_odds
 }
 criterion_main!(benches);

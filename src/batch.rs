@@ -118,12 +118,12 @@ pub fn collect(args: &[impl AsRef<OsStr>]) -> Vec<Entry> {
         };
         match std::fs::metadata(path) {
             Ok(m) if m.is_dir() => {
-                let before = entries.len();
+                // Files and walk errors together, in path order.
                 let mut found = Vec::new();
-                walk(path, &mut found, &mut entries);
-                found.sort();
-                let none = found.is_empty() && entries.len() == before;
-                entries.extend(found.into_iter().map(|p| Entry::Input(Source::Path(p))));
+                walk(path, &mut found);
+                found.sort_by(|a, b| a.source().cmp(b.source()));
+                let none = found.is_empty();
+                entries.extend(found);
                 if none {
                     let why = io::Error::other(format!(
                         "no grasp files (*.toml, *.jsonl, *.ndjson) found in {}",
@@ -139,19 +139,19 @@ pub fn collect(args: &[impl AsRef<OsStr>]) -> Vec<Entry> {
     entries
 }
 
-fn walk(dir: &Path, found: &mut Vec<PathBuf>, errors: &mut Vec<Entry>) {
+fn walk(dir: &Path, found: &mut Vec<Entry>) {
     let unreadable = |path: &Path, e: io::Error| {
         Entry::Unreadable(Source::Path(path.to_path_buf()), ReadError::from(e).into())
     };
     let list = match std::fs::read_dir(dir) {
         Ok(list) => list,
-        Err(e) => return errors.push(unreadable(dir, e)),
+        Err(e) => return found.push(unreadable(dir, e)),
     };
     for entry in list {
         let entry = match entry {
             Ok(entry) => entry,
             Err(e) => {
-                errors.push(unreadable(dir, e));
+                found.push(unreadable(dir, e));
                 continue;
             }
         };
@@ -159,19 +159,19 @@ fn walk(dir: &Path, found: &mut Vec<PathBuf>, errors: &mut Vec<Entry>) {
         let kind = match entry.file_type() {
             Ok(kind) => kind,
             Err(e) => {
-                errors.push(unreadable(&path, e));
+                found.push(unreadable(&path, e));
                 continue;
             }
         };
         if kind.is_dir() {
-            walk(&path, found, errors);
+            walk(&path, found);
         } else if is_grasp_file(&path) {
             // Regular files, and symbolic links to them; pipes, sockets and devices would
             // block or mislead a walk.
             let regular = kind.is_file()
                 || (kind.is_symlink() && std::fs::metadata(&path).is_ok_and(|m| m.is_file()));
             if regular {
-                found.push(path);
+                found.push(Entry::Input(Source::Path(path)));
             }
         }
     }

@@ -96,13 +96,21 @@ pub fn check_internal_force(map: &GraspMap, f: &[f64], tol: f64) -> Result<(), D
     }
     check_rows(map, f, None, tol)?;
     for (i, model) in map.models.iter().enumerate() {
-        let slack = model.primal_slack(&f[map.range(i)]);
-        if !(slack > 0.0) {
-            return Err(Defect::OutsideCone { contact: i, slack });
+        let (rows, count) = model.primal_rows(&f[map.range(i)]);
+        for &(slack, _, size) in &rows[..count] {
+            // Strictly inside by more than its own rounding, so any summation order agrees.
+            if !(slack > ROUNDING * size) {
+                return Err(Defect::OutsideCone { contact: i, slack });
+            }
         }
     }
     Ok(())
 }
+
+/// What rounding can do to a slack, relative to the size of its terms (a few units in the
+/// last place): a certificate must hold by more than this, so that whoever checks it, in
+/// whatever order they add, gets the same answer.
+const ROUNDING: f64 = 8.0 * f64::EPSILON;
 
 /// A unit wrench w certifies that the grasp is not force-closure: w · G_i f ≥ 0 for every
 /// f ∈ FC_i, checked per contact on a = G_iᵀ w (theory §4). For a rank-deficient grasp,
@@ -127,6 +135,11 @@ pub fn check_unresisted(
             .range(i)
             .map(|j| (0..w.len()).map(|r| map.g[(r, j)] * w[r]).sum())
             .collect();
+        // The size of each a_j's terms: its rounding scale.
+        let b: Vec<f64> = map
+            .range(i)
+            .map(|j| (0..w.len()).map(|r| (map.g[(r, j)] * w[r]).abs()).sum())
+            .collect();
         if rank_deficient {
             for (j, &value) in a.iter().enumerate() {
                 let allowed = tol
@@ -145,7 +158,7 @@ pub fn check_unresisted(
             }
         } else {
             let slack = model.dual_slack(&a);
-            if !(slack >= 0.0) {
+            if !(slack >= ROUNDING * model.dual_scale(&b)) {
                 return Err(Defect::Resisted { contact: i, slack });
             }
         }
@@ -170,8 +183,9 @@ pub fn check_unresisted_unbounded(map: &GraspMap, w: &[f64], tol: f64) -> Result
     for (i, model) in map.models.iter().enumerate() {
         for (j, col) in map.range(i).enumerate() {
             let value: f64 = (0..w.len()).map(|r| map.g[(r, col)] * w[r]).sum();
+            let size: f64 = (0..w.len()).map(|r| (map.g[(r, col)] * w[r]).abs()).sum();
             if j == model.normal_index() {
-                if !(value >= 0.0) {
+                if !(value >= ROUNDING * size) {
                     return Err(Defect::Resisted {
                         contact: i,
                         slack: value,
@@ -215,11 +229,20 @@ pub fn check_balance(
     let slack_allowed = cone_tol * peak;
     for (i, model) in map.models.iter().enumerate() {
         let fi = &f[map.range(i)];
-        let slack = model.primal_slack(fi).min(fi[model.normal_index()]);
-        if !(slack >= -slack_allowed) {
-            return Err(Defect::OutsideCone { contact: i, slack });
-        }
         let normal = fi[model.normal_index()];
+        if !(normal >= -slack_allowed) {
+            return Err(Defect::OutsideCone {
+                contact: i,
+                slack: normal,
+            });
+        }
+        // Each cone inequality to cone_tol of its own value at the peak (μ · peak, γ · peak).
+        let (rows, count) = model.primal_rows(fi);
+        for &(slack, coefficient, _) in &rows[..count] {
+            if !(slack >= -slack_allowed * coefficient) {
+                return Err(Defect::OutsideCone { contact: i, slack });
+            }
+        }
         let cap = limits[i].map_or(peak, |l| l.min(peak));
         if !(normal <= cap + slack_allowed) {
             return Err(Defect::OverLimit {

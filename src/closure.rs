@@ -2,9 +2,9 @@
 //! each checked ([`crate::certificate`]) before it is given.
 
 use crate::certificate;
-use crate::contact::{ConeBlock, RowRole};
 use crate::error::{Program as Which, SolverError};
 use crate::grasp_map::{GraspMap, Rank};
+use crate::program::{self, Formulation, Margin, Variables, STAGES};
 use crate::settings::Settings;
 use crate::socp::{Attempt, Failure, Program, Solution, Status};
 
@@ -49,7 +49,7 @@ impl Closure {
 }
 
 /// What the margin program gave, in the programs' variables.
-struct Margin {
+struct Optimum {
     /// s* and the maximising internal force (torsion as τ/ℓ); None when infeasible.
     optimum: Option<(f64, Vec<f64>)>,
     /// The dual of the balance rows: a vector of G_c's rows.
@@ -109,8 +109,8 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     // for theory's s, so one solve decides unless that range straddles the band.
     let rho = map.length / map.spread;
     let weighted = rho != 1.0 && map.models.iter().any(|c| c.gamma().is_some());
-    let (reported, factor) = margin_program(map, if weighted { rho } else { 1.0 });
-    let intrinsic = weighted.then(|| margin_program(map, 1.0).0);
+    let reported_rho = if weighted { rho } else { 1.0 };
+    let factor = 1.0 / reported_rho.max(1.0);
     let band = settings.margin_tolerance;
     let mut margin: Option<Option<f64>> = None;
     let mut problem = Failure {
@@ -118,19 +118,26 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         iterations: 0,
     };
     let mut skip_reported = false;
-    for (exact, attempt) in [
-        (false, Attempt::Fast),
-        (false, Attempt::Careful),
-        (true, Attempt::Fast),
-        (true, Attempt::Careful),
-    ] {
-        let program = match (exact, &intrinsic) {
-            (false, _) if skip_reported => continue,
-            (false, _) => &reported,
-            (true, Some(p)) => p,
-            (true, None) => break,
-        };
-        let m = match solve_margin(map, program, settings, attempt) {
+    let mut programs: Vec<((bool, Formulation), Program)> = Vec::new();
+    let stages = [false, true]
+        .into_iter()
+        .flat_map(|exact| STAGES.map(|stage| (exact, stage)));
+    for (exact, stage) in stages {
+        let (formulation, attempt) = stage;
+        if (!exact && skip_reported) || (exact && !weighted) {
+            continue;
+        }
+        let key = (exact, formulation);
+        if !programs.iter().any(|(k, _)| *k == key) {
+            let rho = if exact { 1.0 } else { reported_rho };
+            programs.push((key, margin_program(map, rho, formulation).0));
+        }
+        let program = &programs
+            .iter()
+            .find(|(k, _)| *k == key)
+            .expect("built above")
+            .1;
+        let m = match solve_margin(map, program, formulation, settings, attempt) {
             Ok(m) => m,
             Err(f) => {
                 problem = f;
@@ -159,9 +166,8 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
                 unresisted_wrench: unresisted(&m.dual, false),
             }),
             (Some((lo, _)), Some((_, f))) if lo > band => {
-                let f = internal_force(map, rank, f, snap);
-                match certificate::check_internal_force(map, &f, tol) {
-                    Ok(()) => Some(Verdict::Closed { internal_force: f }),
+                match checked_internal_force(map, rank, f, snap, tol) {
+                    Ok(f) => Some(Verdict::Closed { internal_force: f }),
                     Err(defect) => {
                         problem = Failure {
                             status: format!("its internal force failed its check: {defect}"),
@@ -179,7 +185,7 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
                         unresisted_wrench: Some(w),
                     }),
                     // A clear negative margin deserves a certificate: try harder first.
-                    None if attempt == Attempt::Fast => None,
+                    None if !program::is_last(stage) => None,
                     None => Some(Verdict::Open {
                         reason: Reason::NoInternalForceInsideCones,
                         unresisted_wrench: None,
@@ -249,10 +255,19 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
             unresisted_wrench: unresisted(&w),
         });
     }
-    let (program, _) = margin_program(map, 1.0);
     let mut last = None;
-    for attempt in [Attempt::Fast, Attempt::Careful] {
-        let m = match solve_margin(map, &program, settings, attempt) {
+    let mut programs: Vec<(Formulation, Program)> = Vec::new();
+    for stage in STAGES {
+        let (formulation, attempt) = stage;
+        if !programs.iter().any(|(f, _)| *f == formulation) {
+            programs.push((formulation, margin_program(map, 1.0, formulation).0));
+        }
+        let program = &programs
+            .iter()
+            .find(|(f, _)| *f == formulation)
+            .expect("built above")
+            .1;
+        let m = match solve_margin(map, program, formulation, settings, attempt) {
             Ok(m) => m,
             Err(f) => {
                 last = Some(f);
@@ -261,12 +276,7 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
         };
         let s = m.optimum.as_ref().map(|(s, _)| *s);
         let internal_force = match &m.optimum {
-            Some((s, f)) if *s > 0.0 => {
-                let f = internal_force(map, rank, f, snap);
-                certificate::check_internal_force(map, &f, tol)
-                    .is_ok()
-                    .then_some(f)
-            }
+            Some((s, f)) if *s > 0.0 => checked_internal_force(map, rank, f, snap, tol).ok(),
             _ => None,
         };
         let unresisted_wrench = match s {
@@ -274,7 +284,7 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
             _ => unresisted(&m.dual),
         };
         let found = internal_force.is_some() || unresisted_wrench.is_some();
-        if found || attempt == Attempt::Careful {
+        if found || program::is_last(stage) {
             return Ok(Probe {
                 margin: s,
                 internal_force,
@@ -293,15 +303,38 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
     })
 }
 
-/// The maximising internal force in file units, with its balance residual removed: the
-/// least-norm correction onto G_c f = 0, then Σ f_normal = 1 again.
-fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64], snap: f64) -> Vec<f64> {
+/// The maximising internal force in file units, checked: with its balance residual removed
+/// (the least-norm correction onto G_c f = 0) or, where that correction pushes it off a
+/// cone (it is amplified by small singular values), as the solver gave it.
+fn checked_internal_force(
+    map: &GraspMap,
+    rank: &Rank,
+    f: &[f64],
+    snap: f64,
+    tol: f64,
+) -> Result<Vec<f64>, certificate::Defect> {
     let p = map.wrench_dim();
     let r: Vec<f64> = (0..p)
         .map(|row| (0..f.len()).map(|j| map.g_c[(row, j)] * f[j]).sum())
         .collect();
     let delta = rank.svd.least_norm(&r, rank.rank);
-    let mut f: Vec<f64> = f.iter().zip(&delta).map(|(x, d)| x - d).collect();
+    let corrected: Vec<f64> = f.iter().zip(&delta).map(|(x, d)| x - d).collect();
+    let first = internal_force(map, &corrected, snap);
+    match certificate::check_internal_force(map, &first, tol) {
+        Ok(()) => Ok(first),
+        Err(defect) => {
+            let second = internal_force(map, f, snap);
+            certificate::check_internal_force(map, &second, tol)
+                .map(|()| second)
+                .map_err(|_| defect)
+        }
+    }
+}
+
+/// An internal force (programs' variables) normalised to Σ f_normal = 1, rounding noise of
+/// exact zeros removed, in file units.
+fn internal_force(map: &GraspMap, f: &[f64], snap: f64) -> Vec<f64> {
+    let mut f = f.to_vec();
     let total: f64 = (0..map.models.len()).map(|i| f[map.normal_column(i)]).sum();
     if total > 0.0 {
         f.iter_mut().for_each(|x| *x /= total);
@@ -317,16 +350,15 @@ fn internal_force(map: &GraspMap, rank: &Rank, f: &[f64], snap: f64) -> Vec<f64>
 fn solve_margin(
     map: &GraspMap,
     program: &Program,
+    formulation: Formulation,
     settings: &Settings,
     attempt: Attempt,
-) -> Result<Margin, Failure> {
+) -> Result<Optimum, Failure> {
     let (p, m) = (map.wrench_dim(), map.columns());
-    let sol: Solution = match attempt {
-        Attempt::Fast => program.solve(&settings.solver)?,
-        Attempt::Careful => program.solve_with(&settings.solver, Attempt::Careful)?,
-    };
-    Ok(Margin {
-        optimum: (sol.status == Status::Solved).then(|| (sol.x[m], sol.x[..m].to_vec())),
+    let sol: Solution = program.solve_with(&settings.solver, attempt)?;
+    let vars = Variables::new(map, formulation);
+    Ok(Optimum {
+        optimum: (sol.status == Status::Solved).then(|| (sol.x[m], vars.forces(&sol.x[..m]))),
         dual: sol.z[..p].to_vec(),
     })
 }
@@ -343,44 +375,20 @@ fn solve_margin(
 /// Its dual gives the certificate of non-closure. With w the dual of the rows G_c f = 0
 /// and λ = s* that of the normalisation, stationarity reads G_cᵀ w = Cᵀ y − s* N with y
 /// in the dual cones, so for s* ≤ 0, w · G_c f ≥ 0 on every cone.
-pub fn margin_program(map: &GraspMap, rho: f64) -> (Program, f64) {
+pub fn margin_program(map: &GraspMap, rho: f64, formulation: Formulation) -> (Program, f64) {
     let p = map.wrench_dim();
     let m = map.columns();
-    let s = m;
     let (slack, torsion) = (1.0 / rho.max(1.0), rho / rho.max(1.0));
+    let vars = Variables::new(map, formulation);
     let mut prog = Program::new(m + 1);
-    prog.set_cost(s, -1.0);
-    for r in 0..p {
-        prog.equal((0..m).map(|j| (j, map.g_c[(r, j)])), 0.0);
-    }
-    prog.equal(
-        (0..map.models.len()).map(|i| (map.normal_column(i), 1.0)),
-        1.0,
-    );
-    for (i, model) in map.models_c().iter().enumerate() {
-        let off = map.offsets[i];
-        for block in model.cone() {
-            let row = |r: &crate::contact::ConeRow| {
-                let margin = match r.role {
-                    RowRole::Slack => Some(-slack),
-                    RowRole::TorsionSlack => Some(-torsion),
-                    RowRole::Tail => None,
-                };
-                r.terms()
-                    .iter()
-                    .map(|&(k, v)| (off + k, v))
-                    .chain(margin.map(|c| (s, c)))
-                    .collect::<Vec<_>>()
-            };
-            match block {
-                ConeBlock::Nonneg(rows) => {
-                    for r in &rows {
-                        prog.nonneg(row(r), 0.0);
-                    }
-                }
-                ConeBlock::SecondOrder(rows) => prog.soc(rows.iter().map(row)),
-            }
-        }
-    }
+    prog.set_cost(m, -1.0);
+    vars.balance(&mut prog, map, &vec![0.0; p]);
+    vars.normalisation(&mut prog, map);
+    let margin = Margin {
+        var: m,
+        slack,
+        torsion,
+    };
+    vars.cones(&mut prog, map, Some(margin));
     (prog, slack)
 }

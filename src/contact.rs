@@ -300,7 +300,7 @@ impl ContactModel {
         let (mu, gamma) = self.coefficients();
         let n = self.normal_index();
         let t = self.tangent_indices();
-        let at = t.iter().map(|&i| a[i] * a[i]).sum::<f64>().sqrt();
+        let at = tangential_norm(t, a);
         let mut value = a[n] + mu * at;
         let torsion = self.torsion_index();
         if let Some(k) = torsion {
@@ -362,7 +362,7 @@ impl ContactModel {
     pub fn dual_slack(&self, a: &[f64]) -> f64 {
         let (mu, gamma) = self.coefficients();
         let t = self.tangent_indices();
-        let at = t.iter().map(|&i| a[i] * a[i]).sum::<f64>().sqrt();
+        let at = tangential_norm(t, a);
         let mut s = a[self.normal_index()] - mu * at;
         if let Some(k) = self.torsion_index() {
             s -= gamma * a[k].abs();
@@ -370,21 +370,40 @@ impl ContactModel {
         s
     }
 
-    /// How far `f` is inside FC_i: min(μ f_n − ‖f_t‖, γ f_n − |f_4|), or f_n for a
-    /// frictionless contact; positive means strictly inside.
-    pub fn primal_slack(&self, f: &[f64]) -> f64 {
+    /// The size of the terms of [`ContactModel::dual_slack`] when each entry of `a` is at
+    /// most `b` in magnitude (`b` ≥ 0): b_n + μ‖b_t‖ + γ b_4, the scale of its rounding.
+    pub fn dual_scale(&self, b: &[f64]) -> f64 {
         let (mu, gamma) = self.coefficients();
-        let fn_ = f[self.normal_index()];
-        let t = self.tangent_indices();
-        if t.is_empty() {
-            return fn_;
-        }
-        let ft = t.iter().map(|&i| f[i] * f[i]).sum::<f64>().sqrt();
-        let mut s = mu * fn_ - ft;
+        let mut s = b[self.normal_index()] + mu * tangential_norm(self.tangent_indices(), b);
         if let Some(k) = self.torsion_index() {
-            s = s.min(gamma * fn_ - f[k].abs());
+            s += gamma * b[k];
         }
         s
+    }
+
+    /// Each inequality of FC_i on its own, as (slack, coefficient, size of its terms):
+    /// f_n (1, |f_n|) for a frictionless contact; μ f_n − ‖f_t‖ (μ, μ|f_n| + ‖f_t‖); for a
+    /// soft finger also γ f_n − |f_4| (γ, γ|f_n| + |f_4|). In file units the torsion row is a
+    /// torque and the friction row a force, so each is judged against its own terms.
+    pub fn primal_rows(&self, f: &[f64]) -> ([(f64, f64, f64); 2], usize) {
+        let (mu, gamma) = self.coefficients();
+        let n = f[self.normal_index()];
+        let t = self.tangent_indices();
+        if t.is_empty() {
+            return ([(n, 1.0, n.abs()), (0.0, 0.0, 0.0)], 1);
+        }
+        let ft = tangential_norm(t, f);
+        let friction = (mu * n - ft, mu, mu * n.abs() + ft);
+        match self.torsion_index() {
+            Some(k) => (
+                [
+                    friction,
+                    (gamma * n - f[k].abs(), gamma, gamma * n.abs() + f[k].abs()),
+                ],
+                2,
+            ),
+            None => ([friction, (0.0, 0.0, 0.0)], 1),
+        }
     }
 
     /// FC_i as conic blocks over the contact's own entries (f ∈ FC_i iff every block holds).
@@ -416,6 +435,16 @@ impl ContactModel {
             ConeRow::new(&[(0, 1.0)], RowRole::Tail),
             ConeRow::new(&[(1, 1.0)], RowRole::Tail),
         ])
+    }
+}
+
+/// ‖(v[i] for i in t)‖ for at most two entries, without overflow (hypot).
+#[inline]
+fn tangential_norm(t: &[usize], v: &[f64]) -> f64 {
+    match t {
+        [] => 0.0,
+        [i] => v[*i].abs(),
+        [i, j, ..] => v[*i].hypot(v[*j]),
     }
 }
 
@@ -470,8 +499,13 @@ mod tests {
         assert!((h - 3.9).abs() < 1e-12);
         let af: f64 = a.iter().zip(&f).map(|(x, y)| x * y).sum();
         assert!((af - h).abs() < 1e-12);
-        // the maximiser lies on the cone section's boundary
-        assert!(c.primal_slack(&f).abs() < 1e-12);
+        // the maximiser lies on the cone section's boundary: every row tight
+        let (rows, count) = c.primal_rows(&f);
+        assert_eq!(count, 2);
+        assert!(
+            rows.iter().all(|(slack, _, _)| slack.abs() < 1e-12),
+            "{rows:?}"
+        );
         assert_eq!(f[2], 1.0);
     }
 

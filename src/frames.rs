@@ -16,7 +16,7 @@ pub enum FrameError {
     ZeroQuaternion,
     #[error("must be a non-zero vector")]
     ZeroVector,
-    #[error("must be orthonormal (RᵀR = I within {tolerance:e}); it is off by {off:.3}")]
+    #[error("must be orthonormal (RᵀR = I within {tolerance:e}); it is off by {off:.3e}")]
     NotOrthonormal { tolerance: f64, off: f64 },
     #[error("must be a proper rotation (det = +1); its determinant is {det:.6}")]
     NotProper { det: f64 },

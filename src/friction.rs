@@ -11,7 +11,7 @@ use crate::closure;
 use crate::error::{Program as Which, SolverError};
 use crate::grasp_map::{GraspMap, Rank};
 use crate::settings::Settings;
-use crate::socp::{Attempt, Program, Status};
+use crate::socp::{Program, Status};
 
 /// Why λ* is at an end of its range.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -215,6 +215,11 @@ fn frictionless_closure(
             let mut f = sol.x[..m].to_vec();
             let total: f64 = (0..map.models.len()).map(|i| f[map.normal_column(i)]).sum();
             f.iter_mut().for_each(|x| *x /= total);
+            // The zero entries were fixed at 0; only rounding can have moved them.
+            for i in 0..map.models.len() {
+                let n = map.normal_column(i);
+                map.range(i).filter(|&j| j != n).for_each(|j| f[j] = 0.0);
+            }
             let f = map.intrinsic_force_to_file(&f);
             let checked =
                 certificate::check_internal_force(map, &f, settings.certificate_tolerance);
@@ -275,11 +280,9 @@ fn normal_force_program(
             }
         }
     }
-    prog.solve(&settings.solver)
-        .or_else(|_| prog.solve_with(&settings.solver, Attempt::Careful))
-        .map_err(|f| SolverError {
-            program: Which::Margin,
-            status: f.status,
-            iterations: f.iterations,
-        })
+    prog.solve(&settings.solver).map_err(|f| SolverError {
+        program: Which::Margin,
+        status: f.status,
+        iterations: f.iterations,
+    })
 }

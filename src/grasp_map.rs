@@ -52,15 +52,7 @@ impl GraspMap {
         let k = grasp.contacts.len();
         let length = grasp.characteristic_length();
         let positions: Vec<Vector3<f64>> = grasp.contacts.iter().map(|c| c.position()).collect();
-        // Divided first, so that the sum cannot overflow.
-        let centroid = positions
-            .iter()
-            .fold(Vector3::zeros(), |acc, x| acc + x / k as f64);
-        let spread = positions
-            .iter()
-            .map(|x| vector::norm((x - centroid).as_slice()))
-            .fold(0.0_f64, f64::max);
-        let spread = if spread > 0.0 { spread } else { 1.0 };
+        let (centroid, spread) = centroid_and_spread(&positions);
         let models: Vec<ContactModel> = grasp.contacts.iter().map(|c| c.model).collect();
         let mut offsets = Vec::with_capacity(k + 1);
         let mut m = 0;
@@ -301,6 +293,21 @@ impl GraspMap {
             Space::Planar => DVector::from_column_slice(&[force.x, force.y, torque.z]),
         }
     }
+}
+
+/// c̄ and ℓ of theory §3: the contacts' centroid and their largest distance from it (1 when
+/// all coincide), computed without overflow where the result is finite.
+pub fn centroid_and_spread(positions: &[Vector3<f64>]) -> (Vector3<f64>, f64) {
+    let k = positions.len().max(1) as f64;
+    // Divided first, so that the sum cannot overflow.
+    let centroid = positions
+        .iter()
+        .fold(Vector3::zeros(), |acc, x| acc + x / k);
+    let spread = positions
+        .iter()
+        .map(|x| vector::norm((x - centroid).as_slice()))
+        .fold(0.0_f64, f64::max);
+    (centroid, if spread > 0.0 { spread } else { 1.0 })
 }
 
 /// The SVD of G_c (theory §3), by faer: nalgebra's SVD can return wrong singular values when

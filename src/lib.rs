@@ -26,6 +26,7 @@ pub mod hull;
 pub mod input;
 pub mod loads;
 pub mod model;
+pub mod program;
 pub mod quality;
 pub mod report;
 pub mod robust;

@@ -7,12 +7,12 @@
 //! they are given.
 
 use crate::certificate;
-use crate::contact::ConeBlock;
 use crate::error::{Program as Which, SolverError};
 use crate::grasp_map::{GraspMap, Rank};
 use crate::model::{Grasp, Load};
+use crate::program::{Formulation, Variables, STAGES};
 use crate::settings::Settings;
-use crate::socp::{Attempt, Failure, Program, Status};
+use crate::socp::{Failure, Program, Status};
 use crate::vector;
 
 /// Why a load is not held.
@@ -126,73 +126,79 @@ pub fn least_grip(
     }
     let unit = w_c / size;
     let t = m;
-    let mut prog = Program::new(m + 1);
-    prog.set_cost(t, 1.0);
-    for r in 0..p {
-        prog.equal((0..m).map(|j| (j, map.g_c[(r, j)])), -unit[r]);
-    }
-    for (i, model) in map.models_c().iter().enumerate() {
-        let off = map.offsets[i];
-        let shifted = |r: &crate::contact::ConeRow| {
-            r.terms()
-                .iter()
-                .map(|&(k, v)| (off + k, v))
-                .collect::<Vec<_>>()
-        };
-        for block in model.cone() {
-            match block {
-                ConeBlock::Nonneg(rows) => {
-                    for r in &rows {
-                        prog.nonneg(shifted(r), 0.0);
-                    }
-                }
-                ConeBlock::SecondOrder(rows) => prog.soc(rows.iter().map(shifted)),
+    let build = |formulation| {
+        let vars = Variables::new(map, formulation);
+        let mut prog = Program::new(m + 1);
+        prog.set_cost(t, 1.0);
+        let rhs: Vec<f64> = unit.iter().map(|x| -x).collect();
+        vars.balance(&mut prog, map, &rhs);
+        vars.cones(&mut prog, map, None);
+        for (i, limit) in limits.iter().enumerate() {
+            let n = map.normal_column(i);
+            prog.nonneg([(t, 1.0), (n, -1.0)], 0.0);
+            if let Some(limit) = limit {
+                prog.nonneg([(n, -1.0)], limit / size);
             }
         }
-        let n = map.normal_column(i);
-        prog.nonneg([(t, 1.0), (n, -1.0)], 0.0);
-        if let Some(limit) = limits[i] {
-            prog.nonneg([(n, -1.0)], limit / size);
+        (vars, prog)
+    };
+    let mut problem = Failure {
+        status: "no attempt".into(),
+        iterations: 0,
+    };
+    let mut built: Vec<(Formulation, (Variables, Program))> = Vec::new();
+    for (formulation, attempt) in STAGES {
+        if !built.iter().any(|(f, _)| *f == formulation) {
+            built.push((formulation, build(formulation)));
         }
-    }
-    let mut attempt = Attempt::Fast;
-    loop {
-        let sol = match attempt {
-            Attempt::Fast => prog.solve(&settings.solver)?,
-            Attempt::Careful => prog.solve_with(&settings.solver, Attempt::Careful)?,
+        let (vars, prog) = &built
+            .iter()
+            .find(|(f, _)| *f == formulation)
+            .expect("built above")
+            .1;
+        let sol = match prog.solve_with(&settings.solver, attempt) {
+            Ok(sol) => sol,
+            Err(f) => {
+                problem = f;
+                continue;
+            }
         };
         if sol.status == Status::Infeasible {
             return Ok(None);
         }
-        // Remove the balance residual (least-norm), then scale back to the load.
-        let f = &sol.x[..m];
+        // The balance residual removed (least-norm), or the solution as it is: the
+        // correction can push a near-degenerate grasp's forces off a cone it touched.
+        let raw = &vars.forces(&sol.x[..m])[..];
         let r: Vec<f64> = (0..p)
-            .map(|row| (0..m).map(|j| map.g_c[(row, j)] * f[j]).sum::<f64>() + unit[row])
+            .map(|row| (0..m).map(|j| map.g_c[(row, j)] * raw[j]).sum::<f64>() + unit[row])
             .collect();
         let delta = rank.svd.least_norm(&r, rank.rank);
-        let f: Vec<f64> = f.iter().zip(&delta).map(|(x, d)| (x - d) * size).collect();
-        let f = map.intrinsic_force_to_file(&f);
-        let peak = (0..map.models.len())
-            .map(|i| f[map.normal_column(i)])
-            .fold(0.0_f64, f64::max);
-        let checked = certificate::check_balance(
-            map,
-            &f,
-            &load.wrench,
-            limits,
-            peak,
-            settings.certificate_tolerance,
-            settings.load_tolerance,
-        );
-        match checked {
-            Ok(()) => return Ok(Some((peak, f))),
-            Err(_) if attempt == Attempt::Fast => attempt = Attempt::Careful,
-            Err(defect) => {
-                return Err(Failure {
-                    status: format!("its contact forces failed their check: {defect}"),
-                    iterations: sol.iterations,
-                })
+        let corrected: Vec<f64> = raw.iter().zip(&delta).map(|(x, d)| x - d).collect();
+        for candidate in [&corrected[..], raw] {
+            let f: Vec<f64> = candidate.iter().map(|x| x * size).collect();
+            let f = map.intrinsic_force_to_file(&f);
+            let peak = (0..map.models.len())
+                .map(|i| f[map.normal_column(i)])
+                .fold(0.0_f64, f64::max);
+            let checked = certificate::check_balance(
+                map,
+                &f,
+                &load.wrench,
+                limits,
+                peak,
+                settings.certificate_tolerance,
+                settings.load_tolerance,
+            );
+            match checked {
+                Ok(()) => return Ok(Some((peak, f))),
+                Err(defect) => {
+                    problem = Failure {
+                        status: format!("its contact forces failed their check: {defect}"),
+                        iterations: sol.iterations,
+                    };
+                }
             }
         }
     }
+    Err(problem)
 }

@@ -258,7 +258,20 @@ fn positive_f64(s: &str) -> Result<f64, String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // Help and usage errors are written here, not by clap, so that a failed write is seen.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            return match e.print() {
+                Ok(()) => ExitCode::from(e.exit_code().clamp(0, 255) as u8),
+                Err(w) if w.kind() == io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+                Err(w) => {
+                    let _ = writeln!(io::stderr(), "error: cannot write output: {w}");
+                    ExitCode::from(ExitStatus::Error.code())
+                }
+            }
+        }
+    };
     let status = match cli.command {
         Command::Analyze(args) => analyze(args),
         Command::Check(args) => check(args),

@@ -42,7 +42,7 @@ pub struct Uncertainty {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Id {
     Text(String),
-    Integer(i64),
+    Integer(i128),
 }
 
 /// One contact, in the object frame. Planar contacts have z = 0 and a rotation about z.

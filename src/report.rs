@@ -201,7 +201,7 @@ impl Serialize for IdRecord<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         match self.0 {
             Id::Text(t) => s.serialize_str(t),
-            Id::Integer(n) => s.serialize_i64(*n),
+            Id::Integer(n) => s.serialize_i128(*n),
         }
     }
 }

@@ -52,13 +52,31 @@ pub struct Failure {
     pub iterations: u32,
 }
 
-/// How hard to try.
+/// How hard to try. [`Program::solve`] goes down the ladder until one gives an answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Attempt {
     /// A cached solver, no equilibration or refinement.
     Fast,
     /// A fresh solver with equilibration, iterative refinement and more iterations.
     Careful,
+    /// Refinement without equilibration (some badly scaled programs converge only so).
+    Refined,
+    /// As careful, with tolerances ten times looser (still ten times inside the band).
+    Relaxed,
+}
+
+impl Attempt {
+    /// Every attempt, in the order they are tried.
+    pub const LADDER: [Attempt; 4] = [
+        Attempt::Fast,
+        Attempt::Careful,
+        Attempt::Refined,
+        Attempt::Relaxed,
+    ];
+
+    pub fn is_last(self) -> bool {
+        self == Attempt::Relaxed
+    }
 }
 
 impl Program {
@@ -148,6 +166,13 @@ impl Program {
         .ok()
     }
 
+    /// A fresh clarabel solver with clarabel's own settings (for experiments and tests).
+    pub fn setup_raw(&self, settings: DefaultSettings<f64>) -> Option<DefaultSolver<f64>> {
+        let a = self.matrix();
+        let p = CscMatrix::zeros((self.n, self.n));
+        DefaultSolver::new(&p, &self.q, &a, &self.b, &self.cones, settings).ok()
+    }
+
     /// What must match for a solver to be reused: the sparsity pattern, the cones and the
     /// settings.
     fn shape(&self, a: &CscMatrix<f64>, settings: &SolverSettings) -> Shape {
@@ -171,10 +196,19 @@ impl Program {
         }
     }
 
-    /// Solve: fast, then carefully if the fast attempt gives no clear answer.
+    /// Solve, going down [`Attempt::LADDER`] until an attempt gives a clear answer.
     pub fn solve(&self, settings: &SolverSettings) -> Result<Solution, Failure> {
-        self.solve_with(settings, Attempt::Fast)
-            .or_else(|_| self.solve_with(settings, Attempt::Careful))
+        let mut last = None;
+        for attempt in Attempt::LADDER {
+            match self.solve_with(settings, attempt) {
+                Ok(sol) => return Ok(sol),
+                Err(f) => last = Some(f),
+            }
+        }
+        Err(last.unwrap_or(Failure {
+            status: "no attempt".into(),
+            iterations: 0,
+        }))
     }
 
     /// One attempt. Without equilibration a clarabel solver depends only on the data it is
@@ -189,7 +223,7 @@ impl Program {
             status: "refused the program's data".into(),
             iterations: 0,
         };
-        if attempt == Attempt::Careful {
+        if attempt != Attempt::Fast {
             let mut solver = self.setup(settings, attempt).ok_or_else(refused)?;
             return run(&mut solver);
         }
@@ -266,21 +300,22 @@ fn run(solver: &mut DefaultSolver<f64>) -> Result<Solution, Failure> {
 }
 
 fn solver_settings(s: &SolverSettings, attempt: Attempt) -> DefaultSettings<f64> {
-    let careful = attempt == Attempt::Careful;
+    let (equilibrate, refine, iterations, tolerance) = match attempt {
+        Attempt::Fast => (false, false, s.max_iter, s.tolerance),
+        Attempt::Careful => (true, true, s.fallback_max_iter, s.tolerance),
+        Attempt::Refined => (false, true, s.fallback_max_iter, s.tolerance),
+        Attempt::Relaxed => (true, true, s.fallback_max_iter, 10.0 * s.tolerance),
+    };
     DefaultSettingsBuilder::default()
         .verbose(false)
-        .max_iter(if careful {
-            s.fallback_max_iter
-        } else {
-            s.max_iter
-        })
-        .tol_gap_abs(s.tolerance)
-        .tol_gap_rel(s.tolerance)
-        .tol_feas(s.tolerance)
-        .tol_infeas_abs(s.tolerance)
-        .tol_infeas_rel(s.tolerance)
-        .equilibrate_enable(careful)
-        .iterative_refinement_enable(careful)
+        .max_iter(iterations)
+        .tol_gap_abs(tolerance)
+        .tol_gap_rel(tolerance)
+        .tol_feas(tolerance)
+        .tol_infeas_abs(tolerance)
+        .tol_infeas_rel(tolerance)
+        .equilibrate_enable(equilibrate)
+        .iterative_refinement_enable(refine)
         .build()
         .expect("the solver settings are valid")
 }

@@ -145,10 +145,9 @@ pub fn parse_json_grasp(
     let id = match id.map(|v| (v, &v.value)) {
         None => None,
         Some((_, Value::String(s))) => Some(Id::Text(s.to_string())),
-        Some((_, Value::Number { value: Some(x), .. }))
-            if x.fract() == 0.0 && x.abs() < 9.007_199_254_740_992e15 =>
-        {
-            Some(Id::Integer(*x as i64))
+        // An integer as written, to its last digit.
+        Some((_, Value::Number { raw, .. })) if raw.parse::<i128>().is_ok() => {
+            raw.parse::<i128>().ok().map(Id::Integer)
         }
         Some((v, _)) => {
             let e = InputError::at_key(
@@ -171,7 +170,15 @@ pub fn parse_json_grasp(
 /// The validation walk over a document, whichever reader made it. `text` (TOML) gives the
 /// `[expect]` table its line; `id` (JSON Lines) is the record's and is not a key to check.
 fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> Result<Grasp> {
-    let mut root = table(doc, "")?;
+    let mut root = match &doc.value {
+        Value::Table(_) => table(doc, "")?,
+        _ => {
+            return Err(InputError::new(format!(
+                "a grasp must be a table (a JSON object), got {}",
+                doc.type_name()
+            )))
+        }
+    };
     if id.is_some() {
         root.entries.retain(|(k, _, _)| *k != "id");
     }
@@ -196,6 +203,7 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
 
     let mut object_pose = IsometryMatrix3::identity();
     let mut characteristic_length = None;
+    let mut length_span = None;
     if let Some(v) = root.get("object") {
         let obj = table(v, "object")?;
         obj.check_keys(OBJECT_KEYS)?;
@@ -207,6 +215,7 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
         }
         if let Some(l) = obj.get("characteristic_length") {
             characteristic_length = Some(positive(l, &obj.key("characteristic_length"))?);
+            length_span = l.span();
         }
     }
 
@@ -234,6 +243,12 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
     for t in &contact_tables {
         contacts.push(ctx.contact(t, defaults.as_ref(), &object_pose)?);
     }
+    ctx.check_magnitudes(
+        &contact_tables,
+        defaults.as_ref(),
+        &contacts,
+        characteristic_length.map(|l| (l, length_span)),
+    )?;
 
     let mut loads = Vec::new();
     if let Some(v) = root.get("load") {
@@ -250,7 +265,7 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
     let expect = match root.get("expect") {
         Some(v) => {
             let t = table(v, "expect")?;
-            let e = expectations(&t, text)?;
+            let e = expectations(&t, text, space.wrench_dim())?;
             if let (Some(_), None) = (e.min_force_closure_probability, &uncertainty) {
                 return Err(InputError::at_key(
                     &t.key("min_force_closure_probability"),
@@ -412,6 +427,82 @@ impl Ctx<'_> {
         })
     }
 
+    /// What the normalised grasp maps of theory §3 would overflow at (§7), refused here,
+    /// where the keys' places are known: a contact whose distance from the origin or from
+    /// the other contacts overflows, a `characteristic_length` too small for the positions,
+    /// a γ beyond `max_mu` times the grasp's size max(ℓ, L).
+    fn check_magnitudes(
+        &self,
+        tables: &[Table],
+        defaults: Option<&Table>,
+        contacts: &[Contact],
+        length: Option<(f64, Option<Range<usize>>)>,
+    ) -> Result<()> {
+        let at = |i: usize, what: &str| {
+            let t = &tables[i];
+            InputError::at_key(
+                &t.key("position"),
+                t.get("position").and_then(|v| v.span()),
+                what,
+            )
+        };
+        let positions: Vec<Vector3<f64>> = contacts.iter().map(|c| c.position()).collect();
+        let mut far = 0.0_f64;
+        for (i, p) in positions.iter().enumerate() {
+            let r = crate::vector::norm(p.as_slice());
+            if !r.is_finite() {
+                return Err(at(
+                    i,
+                    "is so far from the object origin that its distance overflows",
+                ));
+            }
+            far = far.max(r);
+        }
+        let l = match length {
+            Some((l, span)) => {
+                if !(far / l).is_finite() {
+                    return Err(InputError::at_key(
+                        "object.characteristic_length",
+                        span,
+                        format!("({l:e}) is too small for contacts {far:e} from the object origin: normalised torques overflow"),
+                    ));
+                }
+                l
+            }
+            None if far > 0.0 => far,
+            None => 1.0,
+        };
+        let (_, spread) = crate::grasp_map::centroid_and_spread(&positions);
+        if !spread.is_finite() {
+            let i = (0..positions.len())
+                .max_by(|&a, &b| positions[a].norm().total_cmp(&positions[b].norm()))
+                .unwrap_or(0);
+            return Err(at(
+                i,
+                "is so far from the other contacts that their distance overflows",
+            ));
+        }
+        let size = spread.max(l);
+        for (i, c) in contacts.iter().enumerate() {
+            let Some(gamma) = c.model.gamma() else {
+                continue;
+            };
+            if gamma > self.settings.max_mu * size {
+                let (key, span) = lookup(&tables[i], defaults, "gamma")
+                    .map_or((tables[i].key("gamma"), None), |(k, v)| (k, v.span()));
+                return Err(InputError::at_key(
+                    &key,
+                    span,
+                    format!(
+                        "must be at most {:e} × the grasp's size max(ℓ, L) = {size:e} (larger torsional friction is not supported), got {gamma:e}",
+                        self.settings.max_mu
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn load(&self, t: &Table, object_rotation: &Rotation3<f64>) -> Result<Load> {
         t.check_keys(LOAD_KEYS)?;
         let name = t
@@ -436,6 +527,7 @@ impl Ctx<'_> {
                     }
                 }
                 let wrench = vector(w, &t.key("wrench"), p)?;
+                load_size(&wrench, &t.key("wrench"), w)?;
                 Ok(Load {
                     name,
                     wrench,
@@ -488,7 +580,8 @@ impl Ctx<'_> {
                     .wrench_rows()
                     .iter()
                     .map(|&r| full[r] + 0.0)
-                    .collect();
+                    .collect::<Vec<f64>>();
+                load_size(&wrench, &t.key("mass"), m)?;
                 Ok(Load {
                     name,
                     wrench,
@@ -587,6 +680,27 @@ impl Ctx<'_> {
     }
 }
 
+/// The magnitudes a load may have (its largest component, when not zero): beyond them the
+/// contact forces that balance it, or the checks of their balance, would overflow or
+/// underflow (theory §7).
+pub const LOAD_RANGE: std::ops::RangeInclusive<f64> = 1e-250..=1e250;
+
+fn load_size(wrench: &[f64], key: &str, v: &Node) -> Result<()> {
+    let big = wrench.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    if big == 0.0 || LOAD_RANGE.contains(&big) {
+        return Ok(());
+    }
+    Err(InputError::at_key(
+        key,
+        v.span(),
+        format!(
+            "gives a load of magnitude {big:e}; a load must be 0 or between {:e} and {:e}",
+            LOAD_RANGE.start(),
+            LOAD_RANGE.end()
+        ),
+    ))
+}
+
 /// `mu` or `gamma`: required (> 0) where the contact type uses it; on the contact itself
 /// it is refused where the type does not (a default that does not apply is ignored).
 /// Returns the value with its key path and value, for range errors.
@@ -644,7 +758,7 @@ fn lookup<'a, 'i>(
     defaults.and_then(|d| d.get(key).map(|v| (d.key(key), v)))
 }
 
-fn expectations(t: &Table, text: Option<&str>) -> Result<Expect> {
+fn expectations(t: &Table, text: Option<&str>, p: usize) -> Result<Expect> {
     t.check_keys(EXPECT_KEYS)?;
     let mut e = Expect {
         present: true,
@@ -662,11 +776,11 @@ fn expectations(t: &Table, text: Option<&str>) -> Result<Expect> {
     if let Some(v) = t.get("rank") {
         let key = t.key("rank");
         let r = number(v, &key)?;
-        if !(r >= 0.0 && r.fract() == 0.0 && r <= 6.0) {
+        if !(r >= 0.0 && r.fract() == 0.0 && r <= p as f64) {
             return Err(InputError::at_key(
                 &key,
                 v.span(),
-                format!("must be a whole number from 0 to 6, got {r}"),
+                format!("must be a whole number from 0 to {p} (the wrench dimension), got {r}"),
             ));
         }
         e.rank = Some(r as usize);

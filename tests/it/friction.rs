@@ -91,6 +91,25 @@ fn the_nguyen_pinch_needs_mu_0_15() {
 }
 
 #[test]
+fn a_tilted_planar_pinch_needs_the_tangent_of_its_tilt() {
+    // The conformance pinches: the left normal tilted by θ; closure iff tan θ < μ.
+    for (theta, mu) in [(0.2, 0.3), (0.35, 0.3), (0.5, 0.6), (0.6, 0.6)] {
+        let path = format!(
+            "{}/tests/conformance/grasps/planar-tilted-{theta}-mu{mu}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let v = friction_of(&std::fs::read_to_string(path).unwrap());
+        let f = &v["friction"];
+        assert!(
+            rel_close(f["min_mu"].as_f64().unwrap(), f64::tan(theta), 1e-6),
+            "{theta}: {f}"
+        );
+        assert_eq!(v["force_closure"], f64::tan(theta) < mu);
+        check_friction_certificates(&v);
+    }
+}
+
+#[test]
 fn frictionless_and_never_closing_grasps_are_named() {
     // Seven frictionless contacts close already: with friction, λ* = 0.
     let cube = std::fs::read_to_string(concat!(

@@ -614,3 +614,213 @@ fn junit_output_stays_well_formed_xml() {
     );
     assert!(doc.descendants().any(|n| n.has_tag_name("failure")));
 }
+
+// 8. Found by an adversarial review (files in tests/it/data/, verdicts and peaks checked
+//    there with an independent conic solver).
+
+fn data(name: &str) -> String {
+    std::fs::read_to_string(format!(
+        "{}/tests/it/data/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+#[test]
+fn valid_grasps_that_once_ended_in_solver_errors_are_analysed() {
+    // μ = 5.45e5 beside μ ≈ 1: force-closure, intrinsic margin 0.1404 (independent).
+    let rec = analyze_text(&data("solver_fail_min.toml"));
+    assert!(rec.force_closure);
+    check_certificate(&rec);
+    // The same grasp in another unit, and another order of its contacts: same verdicts.
+    for (a, b) in [
+        ("inv102_base.toml", "inv102_scale0.01.toml"),
+        ("inv232_base.toml", "inv232_perm.toml"),
+    ] {
+        let (x, y) = (analyze_text(&data(a)), analyze_text(&data(b)));
+        assert_eq!(
+            (x.rank, x.force_closure),
+            (y.rank, y.force_closure),
+            "{a} vs {b}"
+        );
+        let (mx, my) = (x.closure.margin.unwrap(), y.closure.margin.unwrap());
+        assert!(
+            (mx - my).abs() < 1e-6 * (1.0 + mx.abs()),
+            "{a}: {mx} vs {b}: {my}"
+        );
+        check_certificate(&y);
+    }
+    // Tiny μ (2.9e-4, 1.8e-4) in a held load: peaks 0.5865 and 0.3134 (independent).
+    for (name, peak) in [
+        ("load_fail_12_min.toml", 0.5865),
+        ("load_fail_10_min.toml", 0.3134),
+    ] {
+        for scale in [1e-12, 1.0, 1e12] {
+            let text = data(name);
+            let w = text.lines().find(|l| l.starts_with("wrench")).unwrap();
+            let v: Vec<f64> = w["wrench = [".len()..w.len() - 1]
+                .split(", ")
+                .map(|x| x.parse::<f64>().unwrap() * scale)
+                .collect();
+            let rec = analyze_text(&text.replace(w, &format!("wrench = {}", fmt(&v))));
+            let l = &rec.loads[0];
+            assert!(l.holds, "{name} × {scale}");
+            assert!(
+                (l.peak_normal_force.unwrap() / scale - peak).abs() < 1e-3,
+                "{name}: {l:?}"
+            );
+            assert_balanced(
+                &rec,
+                l.contact_forces.as_ref().unwrap(),
+                Some(&l.wrench),
+                name,
+            );
+        }
+    }
+}
+
+#[test]
+fn magnitudes_that_would_overflow_are_refused_naming_the_key() {
+    let box_text = example("box-soft-fingers.toml");
+    for (text, key) in [
+        (box_text.replace("gamma = 0.2", "gamma = 1e20"), "defaults.gamma"),
+        (
+            "[defaults]\ntype = \"frictionless\"\n[[contact]]\nposition = [1.7e308, 1.7e308, 1.7e308]\nnormal = [-1, 0, 0]\n[[contact]]\nposition = [-1.7e308, -1.7e308, -1.7e308]\nnormal = [1, 0, 0]\n".to_string(),
+            "contact[0].position",
+        ),
+        (
+            format!("[object]\ncharacteristic_length = 5e-324\n{}", point_box(0.5, 1.0)),
+            "object.characteristic_length",
+        ),
+        (
+            example("tray.toml").replacen("mass = 2.0", "mass = 1.0\ngravity = [1e308, 1e308, 1e308]", 1),
+            "load[0].mass",
+        ),
+        (
+            format!("{}[[load]]\nwrench = [5e-324, 0, 0, 0, 0, 0]\n", point_box(0.5, 1.0)),
+            "load[0].wrench",
+        ),
+    ] {
+        let e = analyze_err(&text);
+        assert_eq!(e.error.kind, "input");
+        assert_eq!(e.error.key.as_deref(), Some(key), "{}", e.error.message);
+        assert!(e.error.line.is_some() && e.error.column.is_some(), "{}", e.error.message);
+    }
+    // Within the range, a load of 1e155 is held (its check squares nothing).
+    let held = analyze_text(&format!(
+        "{}[[load]]\nwrench = [0, 0, 1e155, 0, 0, 0]\n",
+        soft_box(0.5, 0.2, 1.0)
+    ));
+    assert!(held.loads[0].holds);
+    assert!(rel_close(
+        held.loads[0].peak_normal_force.unwrap(),
+        1e155,
+        1e-6
+    ));
+}
+
+#[test]
+fn integer_ids_keep_every_digit_and_odd_records_get_clear_messages() {
+    let record =
+        r#"{"contact": [{"type": "frictionless", "position": [0, 0, 1], "normal": [0, 0, -1]}]}"#;
+    let mut stream = String::new();
+    for id in [
+        "9007199254740993",
+        "-9223372036854775808",
+        "18446744073709551615",
+    ] {
+        stream += &format!("{{\"id\": {id}, {}\n", &record[1..]);
+    }
+    stream += "[1, 2]\n";
+    let out = grasp_cmd()
+        .args(["analyze", "--input", "jsonl", "-"])
+        .write_stdin(stream)
+        .output()
+        .unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(
+        lines[0].contains("\"id\":9007199254740993,"),
+        "{}",
+        lines[0]
+    );
+    assert!(lines[1].contains("\"id\":-9223372036854775808,"));
+    assert!(lines[2].contains("\"id\":18446744073709551615,"));
+    assert!(
+        lines[3].contains("a grasp must be a table (a JSON object), got array"),
+        "{}",
+        lines[3]
+    );
+    // A planar grasp's rank is at most 3.
+    let e = analyze_err(&format!(
+        "{}[expect]\nrank = 5\n",
+        example("planar-rectangle.toml")
+            .split("[expect]")
+            .next()
+            .unwrap()
+    ));
+    assert_eq!(e.error.key.as_deref(), Some("expect.rank"));
+    assert!(
+        e.error.message.contains("from 0 to 3"),
+        "{}",
+        e.error.message
+    );
+}
+
+#[test]
+fn analyze_keeps_a_walked_directorys_errors_in_path_order() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let top = dir.path();
+    std::fs::set_permissions(top, std::fs::Permissions::from_mode(0o755)).unwrap();
+    for name in ["a.toml", "c.toml"] {
+        std::fs::write(top.join(name), example("box-soft-fingers.toml")).unwrap();
+        std::fs::set_permissions(top.join(name), std::fs::Permissions::from_mode(0o644)).unwrap();
+    }
+    std::fs::create_dir(top.join("b")).unwrap();
+    std::fs::set_permissions(top.join("b"), std::fs::Permissions::from_mode(0o000)).unwrap();
+    let root = std::fs::read_dir(top.join("b")).is_ok();
+    let mut cmd = if root {
+        let mut c = std::process::Command::new("setpriv");
+        c.args([
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            env!("CARGO_BIN_EXE_grasp"),
+        ]);
+        c
+    } else {
+        std::process::Command::new(env!("CARGO_BIN_EXE_grasp"))
+    };
+    let out = cmd.arg("analyze").arg(top).output().unwrap();
+    std::fs::set_permissions(top.join("b"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    let sources: Vec<String> = text
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["source"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    let names: Vec<&str> = sources
+        .iter()
+        .map(|s| s.rsplit('/').next().unwrap())
+        .collect();
+    assert_eq!(names, ["a.toml", "b", "c.toml"], "{text}");
+}
+
+#[test]
+fn help_on_a_full_disk_is_a_write_error() {
+    let full = std::fs::File::create("/dev/full").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_grasp"))
+        .arg("--help")
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8(out.stderr)
+        .unwrap()
+        .starts_with("error: cannot write output"));
+}
