@@ -66,7 +66,12 @@ fn parts(c: &mut Criterion) {
         let text = sphere_grasp(k, "point-with-friction");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
-        let (prog, _) = margin_program(&map, 1.0, grasp::program::Formulation::Plain);
+        let (prog, _) = margin_program(
+            &map,
+            &rank(&map, &settings),
+            1.0,
+            grasp::program::Formulation::PLAIN,
+        );
         let r = rank(&map, &settings);
         g.bench_function(BenchmarkId::new("parse", k), |b| {
             b.iter(|| grasp::input::parse_grasp(black_box(&text), &settings))
@@ -99,6 +104,7 @@ fn loads(c: &mut Criterion) {
             name: None,
             wrench: vec![0.0, 0.0, -9.81, 0.0, 0.0, 0.0],
             point: None,
+            mass: None,
         };
         let limits = vec![None; k];
         g.bench_function(BenchmarkId::new("least_grip", k), |b| {

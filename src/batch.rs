@@ -37,6 +37,14 @@ impl Source {
         }
     }
 
+    /// The directory a file is in (what its mesh paths are relative to); None for stdin.
+    pub fn directory(&self) -> Option<&Path> {
+        match self {
+            Source::Stdin => None,
+            Source::Path(p) => p.parent(),
+        }
+    }
+
     /// The bytes, up to the size limit (a larger input is an input error).
     pub fn read(&self) -> Result<Vec<u8>, Error> {
         let limit = MAX_INPUT_BYTES as u64;
@@ -262,11 +270,13 @@ fn is_json_lines(path: &Path) -> bool {
 pub enum Job {
     /// A TOML input, read by the worker that analyses it.
     Toml(Source),
-    /// One JSON Lines record, already read; `source` is `FILE:LINE`.
+    /// One JSON Lines record, already read; `source` is `FILE:LINE`, `base` the file's
+    /// directory (mesh paths are relative to it).
     Record {
         source: String,
         line: usize,
         text: String,
+        base: Option<PathBuf>,
     },
     /// Nothing to analyse: an entry that could not be read, or a line that is not text.
     Failed { source: String, error: Error },
@@ -288,15 +298,21 @@ impl Job {
             Job::Toml(source) => {
                 let result = source
                     .read()
-                    .and_then(|bytes| crate::load(&bytes, settings));
+                    .and_then(|bytes| crate::load_at(&bytes, settings, source.directory()));
                 Loaded {
                     source: source.display(),
                     id: None,
                     result,
                 }
             }
-            Job::Record { source, line, text } => {
-                let (id, result) = crate::input::parse_json_grasp(&text, line, settings);
+            Job::Record {
+                source,
+                line,
+                text,
+                base,
+            } => {
+                let (id, result) =
+                    crate::input::parse_json_grasp(&text, line, settings, base.as_deref());
                 Loaded {
                     source,
                     id,
@@ -356,6 +372,7 @@ impl Iterator for Jobs {
                         Ok(reader) => {
                             self.stream = Some(Lines {
                                 name: source.display(),
+                                base: source.directory().map(Path::to_path_buf),
                                 reader,
                                 line: 0,
                             })
@@ -377,6 +394,7 @@ impl Iterator for Jobs {
 /// The records of one JSON Lines input.
 struct Lines {
     name: String,
+    base: Option<PathBuf>,
     reader: Box<dyn BufRead>,
     line: usize,
 }
@@ -434,6 +452,7 @@ impl Lines {
                     source,
                     line: self.line,
                     text,
+                    base: self.base.clone(),
                 },
                 Err(e) => {
                     let mut err = InputError::new(format!(

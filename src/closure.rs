@@ -118,6 +118,7 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         iterations: 0,
     };
     let mut skip_reported = false;
+    let mut uncertified: Option<Closure> = None;
     let mut programs: Vec<((bool, Formulation), Program)> = Vec::new();
     let stages = [false, true]
         .into_iter()
@@ -130,14 +131,14 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         let key = (exact, formulation);
         if !programs.iter().any(|(k, _)| *k == key) {
             let rho = if exact { 1.0 } else { reported_rho };
-            programs.push((key, margin_program(map, rho, formulation).0));
+            programs.push((key, margin_program(map, rank, rho, formulation).0));
         }
         let program = &programs
             .iter()
             .find(|(k, _)| *k == key)
             .expect("built above")
             .1;
-        let m = match solve_margin(map, program, formulation, settings, attempt) {
+        let m = match solve_margin(map, rank, program, formulation, settings, attempt) {
             Ok(m) => m,
             Err(f) => {
                 problem = f;
@@ -148,7 +149,9 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
             .optimum
             .as_ref()
             .map(|(s, _)| if exact { *s } else { *s * factor });
-        if !exact && margin.is_none() {
+        // The reported margin is that of the latest reported stage: an earlier one may have
+        // been solved but wrong (its certificate failed).
+        if !exact {
             margin = Some(s);
         }
         // The range of the intrinsic margin.
@@ -184,8 +187,21 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
                         reason: Reason::NoInternalForceInsideCones,
                         unresisted_wrench: Some(w),
                     }),
-                    // A clear negative margin deserves a certificate: try harder first.
-                    None if !program::is_last(stage) => None,
+                    // A clear negative margin deserves a certificate: try harder first, but
+                    // keep this answer should every later stage fail.
+                    None if !program::is_last(stage) => {
+                        if let (None, Some(margin)) = (&uncertified, margin) {
+                            uncertified = Some(Closure {
+                                margin,
+                                verdict: Verdict::Open {
+                                    reason: Reason::NoInternalForceInsideCones,
+                                    unresisted_wrench: None,
+                                },
+                                dual_wrench: Some(to_file(&m.dual)),
+                            });
+                        }
+                        None
+                    }
                     None => Some(Verdict::Open {
                         reason: Reason::NoInternalForceInsideCones,
                         unresisted_wrench: None,
@@ -202,6 +218,33 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
                 None
             }
         };
+        // A verdict from the intrinsic program: theory's margin must have its sign. If the
+        // latest reported solve disagrees, solve that program again as this stage did.
+        let same_sign = |a: Option<f64>| match (a, s) {
+            (Some(a), Some(b)) => (a > 0.0) == (b > 0.0),
+            (a, b) => a.is_none() == b.is_none(),
+        };
+        if let (true, Some(_), Some(reported)) = (exact, &verdict, margin) {
+            if !same_sign(reported) {
+                let (program, _) = margin_program(map, rank, reported_rho, formulation);
+                let again = solve_margin(map, rank, &program, formulation, settings, attempt)
+                    .map(|again| again.optimum.map(|(x, _)| x * factor));
+                match again {
+                    Ok(x) if same_sign(x) => margin = Some(x),
+                    // Two programs that must agree in sign do not: neither number can be
+                    // printed as theory's margin (seen only for contacts that nearly
+                    // coincide, far beyond the supported range).
+                    _ => {
+                        return Err(SolverError {
+                            program: Which::Margin,
+                            status: "theory's margin disagrees in sign with the intrinsic one"
+                                .into(),
+                            iterations: 0,
+                        })
+                    }
+                }
+            }
+        }
         if let (Some(verdict), Some(margin)) = (verdict, margin) {
             return Ok(Closure {
                 margin,
@@ -209,6 +252,9 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
                 dual_wrench: Some(to_file(&m.dual)),
             });
         }
+    }
+    if let Some(closure) = uncertified {
+        return Ok(closure);
     }
     Err(SolverError {
         program: Which::Margin,
@@ -260,14 +306,14 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
     for stage in STAGES {
         let (formulation, attempt) = stage;
         if !programs.iter().any(|(f, _)| *f == formulation) {
-            programs.push((formulation, margin_program(map, 1.0, formulation).0));
+            programs.push((formulation, margin_program(map, rank, 1.0, formulation).0));
         }
         let program = &programs
             .iter()
             .find(|(f, _)| *f == formulation)
             .expect("built above")
             .1;
-        let m = match solve_margin(map, program, formulation, settings, attempt) {
+        let m = match solve_margin(map, rank, program, formulation, settings, attempt) {
             Ok(m) => m,
             Err(f) => {
                 last = Some(f);
@@ -319,16 +365,40 @@ fn checked_internal_force(
         .collect();
     let delta = rank.svd.least_norm(&r, rank.rank);
     let corrected: Vec<f64> = f.iter().zip(&delta).map(|(x, d)| x - d).collect();
-    let first = internal_force(map, &corrected, snap);
-    match certificate::check_internal_force(map, &first, tol) {
-        Ok(()) => Ok(first),
-        Err(defect) => {
-            let second = internal_force(map, f, snap);
-            certificate::check_internal_force(map, &second, tol)
-                .map(|()| second)
-                .map_err(|_| defect)
+    let check = |candidate: &[f64]| {
+        proves_closure(map, rank, candidate)?;
+        let f = internal_force(map, candidate, snap);
+        certificate::check_internal_force(map, &f, tol).map(|()| f)
+    };
+    check(&corrected).or_else(|defect| check(f).map_err(|_| defect))
+}
+
+/// Whether an internal force (programs' variables) proves closure in exact arithmetic, not
+/// only to the check's 1e-9: the exact internal force nearest it differs by at most
+/// δ = |G_c f| / σ_min (on the kept singular values), which moves a cone row's slack by at
+/// most (1 + its coefficient) · δ; every slack must exceed that, eight times over.
+fn proves_closure(map: &GraspMap, rank: &Rank, f: &[f64]) -> Result<(), certificate::Defect> {
+    let p = map.wrench_dim();
+    let total: f64 = (0..map.models.len()).map(|i| f[map.normal_column(i)]).sum();
+    let r: Vec<f64> = (0..p)
+        .map(|row| (0..f.len()).map(|j| map.g_c[(row, j)] * f[j] / total).sum())
+        .collect();
+    let smallest = rank
+        .singular_values
+        .get(rank.rank.wrapping_sub(1))
+        .copied()
+        .unwrap_or(0.0);
+    let delta = crate::vector::norm(&r) / smallest;
+    for (i, model) in map.models_c().iter().enumerate() {
+        let fi: Vec<f64> = f[map.range(i)].iter().map(|x| x / total).collect();
+        let (rows, count) = model.primal_rows(&fi);
+        for &(slack, coefficient, _) in &rows[..count] {
+            if !(slack > 8.0 * (1.0 + coefficient) * delta) {
+                return Err(certificate::Defect::OutsideCone { contact: i, slack });
+            }
         }
     }
+    Ok(())
 }
 
 /// An internal force (programs' variables) normalised to Σ f_normal = 1, rounding noise of
@@ -349,17 +419,18 @@ fn internal_force(map: &GraspMap, f: &[f64], snap: f64) -> Vec<f64> {
 
 fn solve_margin(
     map: &GraspMap,
+    rank: &Rank,
     program: &Program,
     formulation: Formulation,
     settings: &Settings,
     attempt: Attempt,
 ) -> Result<Optimum, Failure> {
-    let (p, m) = (map.wrench_dim(), map.columns());
+    let m = map.columns();
     let sol: Solution = program.solve_with(&settings.solver, attempt)?;
-    let vars = Variables::new(map, formulation);
+    let vars = Variables::new(map, rank, formulation);
     Ok(Optimum {
         optimum: (sol.status == Status::Solved).then(|| (sol.x[m], vars.forces(&sol.x[..m]))),
-        dual: sol.z[..p].to_vec(),
+        dual: vars.balance_dual(&sol.z[..vars.balance_rows(map)]),
     })
 }
 
@@ -375,14 +446,20 @@ fn solve_margin(
 /// Its dual gives the certificate of non-closure. With w the dual of the rows G_c f = 0
 /// and λ = s* that of the normalisation, stationarity reads G_cᵀ w = Cᵀ y − s* N with y
 /// in the dual cones, so for s* ≤ 0, w · G_c f ≥ 0 on every cone.
-pub fn margin_program(map: &GraspMap, rho: f64, formulation: Formulation) -> (Program, f64) {
+pub fn margin_program(
+    map: &GraspMap,
+    rank: &Rank,
+    rho: f64,
+    formulation: Formulation,
+) -> (Program, f64) {
     let p = map.wrench_dim();
     let m = map.columns();
     let (slack, torsion) = (1.0 / rho.max(1.0), rho / rho.max(1.0));
-    let vars = Variables::new(map, formulation);
+    let vars = Variables::new(map, rank, formulation);
     let mut prog = Program::new(m + 1);
     prog.set_cost(m, -1.0);
-    vars.balance(&mut prog, map, &vec![0.0; p]);
+    // (a zero right-hand side is always in the range)
+    let _ = vars.balance(&mut prog, map, &vec![0.0; p]);
     vars.normalisation(&mut prog, map);
     let margin = Margin {
         var: m,

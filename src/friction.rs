@@ -146,6 +146,39 @@ pub fn min_friction(
         }
         search.probe(lo * (1.0 - nudge))?;
     }
+    // Where the margin is 0 over a range of scales (a plateau: on the boundary, neither
+    // closed nor certifiably open), the certified ends can lie far from the bracket found
+    // by sign: bisect again between each certified end and the bracket, on the certificate.
+    // (Below a plateau reached from above, halve further for a certified open end.)
+    let mut x = lo;
+    while search.open_at.is_none() && x > SMALLEST {
+        x /= 2.0;
+        search.probe(x)?;
+    }
+    if let Some((a, _)) = search.open_at.clone() {
+        let (mut a, mut b) = (a, lo.max(a));
+        while b - a > BISECTION_GAP * b {
+            let x = 0.5 * (a + b);
+            search.probe(x)?;
+            if search.open_at.as_ref().is_some_and(|(y, _)| *y >= x) {
+                a = x;
+            } else {
+                b = x;
+            }
+        }
+    }
+    if let Some((b, _)) = search.closed_at.clone() {
+        let (mut a, mut b) = (hi.min(b), b);
+        while b - a > BISECTION_GAP * b {
+            let x = 0.5 * (a + b);
+            search.probe(x)?;
+            if search.closed_at.as_ref().is_some_and(|(y, _)| *y <= x) {
+                b = x;
+            } else {
+                a = x;
+            }
+        }
+    }
     let Some((upper, internal_force)) = search.closed_at else {
         return Ok(never(None));
     };
@@ -173,11 +206,17 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
-    /// Whether the grasp is closed at `scale`, by its certificate, or where neither checks
-    /// (too close to the boundary to tell), by the margin's sign.
+    /// Whether the grasp is closed at `scale`: by its certificate; where neither checks (too
+    /// close to the boundary to tell), only if the margin is clearly positive (above the
+    /// band); a margin of 0 over a range of scales (a plateau, not force-closure there but
+    /// with no certificate either way) counts as open. A solver that fails at some scale
+    /// counts as open there too: the reported ends carry certificates whatever the search
+    /// believed, so it can only widen the bracket, not falsify it.
     fn probe(&mut self, scale: f64) -> Result<bool, SolverError> {
         let map = self.map.with_friction_scale(scale);
-        let p = closure::probe(&map, self.rank, self.settings)?;
+        let Ok(p) = closure::probe(&map, self.rank, self.settings) else {
+            return Ok(false);
+        };
         if let Some(f) = p.internal_force {
             if self.closed_at.as_ref().is_none_or(|(x, _)| scale < *x) {
                 self.closed_at = Some((scale, f));
@@ -190,7 +229,7 @@ impl Search<'_> {
             }
             return Ok(false);
         }
-        Ok(p.margin.is_some_and(|s| s > 0.0))
+        Ok(p.margin.is_some_and(|s| s > self.settings.margin_tolerance))
     }
 }
 
@@ -245,8 +284,25 @@ fn unbounded_friction_open(
     if !open {
         return Ok(None);
     }
+    // The certificate must be orthogonal to every tangential and torsion column (those
+    // forces are free): remove what the solver left along them, then check.
     let p = map.wrench_dim();
-    let w = map.intrinsic_dual_to_file(&sol.z[..p], settings.certificate_snap);
+    let free: Vec<usize> = (0..map.models.len())
+        .flat_map(|i| {
+            let n = map.normal_column(i);
+            map.range(i).filter(move |&j| j != n)
+        })
+        .collect();
+    let u = if free.is_empty() {
+        sol.z[..p].to_vec()
+    } else {
+        let t = nalgebra::DMatrix::from_fn(p, free.len(), |r, c| map.g_c[(r, free[c])]);
+        match crate::grasp_map::Svd::of(&t) {
+            Some(svd) => svd.off_range(&sol.z[..p], settings.rank_tolerance),
+            None => sol.z[..p].to_vec(),
+        }
+    };
+    let w = map.intrinsic_dual_to_file(&u, settings.certificate_snap);
     let checked = certificate::check_unresisted_unbounded(map, &w, settings.certificate_tolerance);
     Ok(Some(checked.is_ok().then_some(w)))
 }

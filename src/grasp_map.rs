@@ -362,6 +362,20 @@ impl Svd {
             .count()
     }
 
+    /// `x` with its components along the matrix's range (the left singular vectors of
+    /// σ_j > `tol` · σ_max) removed: what is left is orthogonal to every column.
+    pub fn off_range(&self, x: &[f64], tol: f64) -> Vec<f64> {
+        let p = self.u.nrows();
+        let mut out = x.to_vec();
+        for j in 0..self.rank(tol) {
+            let c: f64 = (0..p).map(|r| self.u[(r, j)] * x[r]).sum();
+            for (r, o) in out.iter_mut().enumerate() {
+                *o -= self.u[(r, j)] * c;
+            }
+        }
+        out
+    }
+
     /// A unit vector w with G_cᵀ w ≈ 0: the left singular vector of the least σ.
     pub fn left_null(&self) -> Vec<f64> {
         let p = self.u.nrows();
@@ -392,6 +406,38 @@ impl Svd {
             0.0
         };
         (rel, w)
+    }
+
+    /// A x = `rhs` written with orthonormal rows, on the `rank` largest singular values:
+    /// V_rᵀ x = S_r⁻¹ U_rᵀ rhs (rows are the columns of V_r). `None` when `rhs` is off A's
+    /// range there (to 1e-9 relative): then no x satisfies A x = rhs.
+    pub fn row_form(&self, rhs: &[f64], rank: usize) -> Option<(Vec<Vec<f64>>, Vec<f64>)> {
+        let p = self.u.nrows();
+        let mut residual = rhs.to_vec();
+        let mut b = Vec::with_capacity(rank);
+        for j in 0..rank {
+            let c: f64 = (0..p).map(|r| self.u[(r, j)] * rhs[r]).sum();
+            for (r, x) in residual.iter_mut().enumerate() {
+                *x -= self.u[(r, j)] * c;
+            }
+            b.push(c / self.s[j]);
+        }
+        if vector::norm(&residual) > 1e-9 * vector::norm(rhs) {
+            return None;
+        }
+        let rows = (0..rank)
+            .map(|j| (0..self.m).map(|k| self.v[(k, j)]).collect())
+            .collect();
+        Some((rows, b))
+    }
+
+    /// A dual vector y of [`Svd::row_form`]'s rows as one of A's rows: w = U_r S_r⁻¹ y, so
+    /// that w · A x = y · V_rᵀ x.
+    pub fn from_row_dual(&self, y: &[f64], rank: usize) -> Vec<f64> {
+        let p = self.u.nrows();
+        (0..p)
+            .map(|r| (0..rank).map(|j| self.u[(r, j)] * y[j] / self.s[j]).sum())
+            .collect()
     }
 
     /// The least-norm δ with A δ = r (on the `rank` largest singular values): subtracting it

@@ -21,6 +21,7 @@ pub mod contact;
 pub mod error;
 pub mod frames;
 pub mod friction;
+pub mod geometry;
 pub mod grasp_map;
 pub mod hull;
 pub mod input;
@@ -56,8 +57,18 @@ pub struct Analysis {
     pub robust: Option<robust::Robust>,
 }
 
-/// Decode and validate one grasp file. Never panics on bad input.
+/// Decode and validate one grasp file. Never panics on bad input. A mesh path is taken
+/// relative to the current directory ([`load_at`] for a file's own directory).
 pub fn load(bytes: &[u8], settings: &Settings) -> Result<Grasp, Error> {
+    load_at(bytes, settings, None)
+}
+
+/// [`load`] for a file in the directory `base`: a mesh path is relative to it.
+pub fn load_at(
+    bytes: &[u8],
+    settings: &Settings,
+    base: Option<&std::path::Path>,
+) -> Result<Grasp, Error> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
         let at = e.valid_up_to();
         let mut err = InputError::new(format!(
@@ -67,7 +78,7 @@ pub fn load(bytes: &[u8], settings: &Settings) -> Result<Grasp, Error> {
         let valid = std::str::from_utf8(&bytes[..at]).unwrap_or("");
         err.locate(valid)
     })?;
-    Ok(input::parse_grasp(text, settings)?)
+    Ok(input::parse_grasp_at(text, settings, base)?)
 }
 
 /// Analyse a validated grasp.

@@ -127,11 +127,12 @@ pub fn least_grip(
     let unit = w_c / size;
     let t = m;
     let build = |formulation| {
-        let vars = Variables::new(map, formulation);
+        let vars = Variables::new(map, rank, formulation);
         let mut prog = Program::new(m + 1);
         prog.set_cost(t, 1.0);
         let rhs: Vec<f64> = unit.iter().map(|x| -x).collect();
-        vars.balance(&mut prog, map, &rhs);
+        // Off G_c's range, no contact forces balance the load: that is a verdict.
+        vars.balance(&mut prog, map, &rhs)?;
         vars.cones(&mut prog, map, None);
         for (i, limit) in limits.iter().enumerate() {
             let n = map.normal_column(i);
@@ -140,7 +141,7 @@ pub fn least_grip(
                 prog.nonneg([(n, -1.0)], limit / size);
             }
         }
-        (vars, prog)
+        Some((vars, prog))
     };
     let mut problem = Failure {
         status: "no attempt".into(),
@@ -149,7 +150,10 @@ pub fn least_grip(
     let mut built: Vec<(Formulation, (Variables, Program))> = Vec::new();
     for (formulation, attempt) in STAGES {
         if !built.iter().any(|(f, _)| *f == formulation) {
-            built.push((formulation, build(formulation)));
+            let Some(b) = build(formulation) else {
+                return Ok(None);
+            };
+            built.push((formulation, b));
         }
         let (vars, prog) = &built
             .iter()

@@ -5,9 +5,10 @@
 use nalgebra::{IsometryMatrix3, Vector3};
 
 pub use crate::contact::{ContactModel, ContactType, Space};
+pub use crate::geometry::Shape;
 
 /// A grasp read from one file or one JSON Lines record.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Grasp {
     /// A JSON Lines record's `id`, echoed in its report.
     pub id: Option<Id>,
@@ -15,6 +16,9 @@ pub struct Grasp {
     pub space: Space,
     /// `object.characteristic_length`, if the file gave one.
     pub characteristic_length: Option<f64>,
+    /// `object.shape`, if the file gave one (contacts from grippers and surface normals
+    /// come from it, and are already among `contacts`).
+    pub shape: Option<Shape>,
     /// Pose of the object frame in the world frame (`frame = "world"` and gravity use it).
     pub object_pose: IsometryMatrix3<f64>,
     pub contacts: Vec<Contact>,
@@ -54,6 +58,37 @@ pub struct Contact {
     pub pose: IsometryMatrix3<f64>,
     /// Largest allowed normal force, if limited.
     pub max_normal_force: Option<f64>,
+    /// Where a contact derived from the object's shape came from.
+    pub origin: Option<Origin>,
+}
+
+/// How a contact was derived from the object's shape.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Origin {
+    /// A jaw of `[[gripper]]` number `index` (from 0).
+    Gripper {
+        index: usize,
+        name: Option<String>,
+        jaw: Jaw,
+    },
+    /// A `[[contact]]` whose `normal = "surface"`.
+    SurfaceNormal,
+}
+
+/// A parallel jaw's side of its axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Jaw {
+    Plus,
+    Minus,
+}
+
+impl Jaw {
+    pub fn sign(self) -> &'static str {
+        match self {
+            Jaw::Plus => "+",
+            Jaw::Minus => "-",
+        }
+    }
 }
 
 impl Contact {
@@ -71,6 +106,9 @@ pub struct Load {
     /// For a `mass` load, where its force acts (the centre of mass): the programs take its
     /// torque about another point from this directly, with no cancellation.
     pub point: Option<Vector3<f64>>,
+    /// For a `mass` load: the mass and gravity as the file gave them (world frame), so that
+    /// the load can be written back as it was.
+    pub mass: Option<(f64, Vector3<f64>)>,
 }
 
 /// What `grasp check` compares against (`[expect]`); every field optional.

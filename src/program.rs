@@ -2,38 +2,64 @@
 //! balance through G_c, the normalisation, and each contact's cone, in well-conditioned
 //! variables.
 //!
-//! Two formulations of the same programs, tried in turn ([`STAGES`]): the plain one, with the
-//! force entries as variables, and a conditioned one for tiny friction coefficients. There a
-//! contact's tangential entries are solved for as x = f_t / κ with κ = min(μ, 1), its
-//! torsion (τ/ℓ) over κ = min(γ/ℓ, 1), and each cone block is divided by its κ: the feasible
-//! set is the same, but a friction coefficient of 1e-4 gives rows of size 1, not 1e-4. Normal
-//! forces are never scaled, so Σ f_n and the limits read as written.
+//! Four formulations of the same programs, tried in turn ([`STAGES`]): the plain one, with
+//! the force entries as variables and G_c's rows as the balance; one whose balance rows are
+//! orthonormal (G_c f = r written as V_rᵀ f = S_r⁻¹ U_rᵀ r from its SVD, on the singular
+//! values the rank keeps), for near-degenerate grasps; one conditioned for tiny friction
+//! coefficients; and both. Conditioned, a contact's tangential entries are solved for as
+//! x = f_t / κ with κ = min(μ, 1), its torsion (τ/ℓ) over κ = min(γ/ℓ, 1), and each cone
+//! block divided by its κ: the feasible set is the same, but a friction coefficient of 1e-4
+//! gives rows of size 1, not 1e-4. Normal forces are never scaled, so Σ f_n and the limits
+//! read as written.
 
 use crate::contact::{ConeBlock, ConeRow, RowRole};
-use crate::grasp_map::GraspMap;
+use crate::grasp_map::{GraspMap, Rank};
 use crate::socp::{Attempt, Program};
 
-/// How the programs' variables are written.
+/// How the programs' variables and balance rows are written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Formulation {
-    /// Force entries as they are.
-    Plain,
+pub struct Formulation {
+    /// Balance rows from G_c's SVD (orthonormal) instead of G_c's own rows.
+    pub orthonormal: bool,
     /// Tangential and torsion entries over min(coefficient, 1), cone blocks alike.
-    Conditioned,
+    pub conditioned: bool,
 }
 
-/// Every (formulation, attempt) a program is tried with, in order: the plain formulation
-/// down the solver's ladder, then the conditioned one.
-pub const STAGES: [(Formulation, Attempt); 8] = [
-    (Formulation::Plain, Attempt::Fast),
-    (Formulation::Plain, Attempt::Careful),
-    (Formulation::Plain, Attempt::Refined),
-    (Formulation::Plain, Attempt::Relaxed),
-    (Formulation::Conditioned, Attempt::Fast),
-    (Formulation::Conditioned, Attempt::Careful),
-    (Formulation::Conditioned, Attempt::Refined),
-    (Formulation::Conditioned, Attempt::Relaxed),
-];
+impl Formulation {
+    pub const PLAIN: Formulation = Formulation {
+        orthonormal: false,
+        conditioned: false,
+    };
+}
+
+const fn stages() -> [(Formulation, Attempt); 16] {
+    let forms = [
+        Formulation::PLAIN,
+        Formulation {
+            orthonormal: true,
+            conditioned: false,
+        },
+        Formulation {
+            orthonormal: false,
+            conditioned: true,
+        },
+        Formulation {
+            orthonormal: true,
+            conditioned: true,
+        },
+    ];
+    let mut out = [(Formulation::PLAIN, Attempt::Fast); 16];
+    let mut i = 0;
+    while i < 16 {
+        out[i] = (forms[i / 4], Attempt::LADDER[i % 4]);
+        i += 1;
+    }
+    out
+}
+
+/// Every (formulation, attempt) a program is tried with, in order: each formulation down
+/// the solver's ladder, the plain one first.
+pub const STAGES: [(Formulation, Attempt); 16] = stages();
 
 /// Whether this is the last of [`STAGES`].
 pub fn is_last(stage: (Formulation, Attempt)) -> bool {
@@ -43,9 +69,11 @@ pub fn is_last(stage: (Formulation, Attempt)) -> bool {
 /// The variables of a program over a grasp's contact forces: the first `m` are the scaled
 /// force entries, then whatever the program adds.
 #[derive(Debug, Clone)]
-pub struct Variables {
+pub struct Variables<'a> {
     /// κ per column: force entry f_j = κ_j · x_j (torsion entries in units of τ/ℓ).
     scale: Vec<f64>,
+    /// The SVD and rank, when the balance rows are orthonormal.
+    rows: Option<&'a Rank>,
 }
 
 /// How a program's margin variable s enters the cone rows (theory §4): slack rows ask to
@@ -57,11 +85,12 @@ pub struct Margin {
     pub torsion: f64,
 }
 
-impl Variables {
-    pub fn new(map: &GraspMap, formulation: Formulation) -> Self {
+impl<'a> Variables<'a> {
+    pub fn new(map: &GraspMap, rank: &'a Rank, formulation: Formulation) -> Self {
         let mut scale = vec![1.0; map.columns()];
-        if formulation == Formulation::Plain {
-            return Variables { scale };
+        let rows = formulation.orthonormal.then_some(rank);
+        if !formulation.conditioned {
+            return Variables { scale, rows };
         }
         for (i, model) in map.models_c().iter().enumerate() {
             let off = map.offsets[i];
@@ -73,7 +102,7 @@ impl Variables {
                 scale[off + k] = gamma.min(1.0);
             }
         }
-        Variables { scale }
+        Variables { scale, rows }
     }
 
     /// The force entries (programs' units: torsion as τ/ℓ) of a solution's first m entries.
@@ -81,13 +110,38 @@ impl Variables {
         x.iter().zip(&self.scale).map(|(v, k)| v * k).collect()
     }
 
-    /// G_c f = `rhs`.
-    pub fn balance(&self, prog: &mut Program, map: &GraspMap, rhs: &[f64]) {
-        for (r, &b) in rhs.iter().enumerate() {
-            prog.equal(
-                (0..map.columns()).map(|j| (j, map.g_c[(r, j)] * self.scale[j])),
-                b,
-            );
+    /// How many balance rows [`Variables::balance`] adds.
+    pub fn balance_rows(&self, map: &GraspMap) -> usize {
+        self.rows.map_or(map.wrench_dim(), |r| r.rank)
+    }
+
+    /// G_c f = `rhs`. `None` when the rows are orthonormal and `rhs` is off G_c's range (then
+    /// no f balances it).
+    pub fn balance(&self, prog: &mut Program, map: &GraspMap, rhs: &[f64]) -> Option<()> {
+        match self.rows {
+            None => {
+                for (r, &b) in rhs.iter().enumerate() {
+                    prog.equal(
+                        (0..map.columns()).map(|j| (j, map.g_c[(r, j)] * self.scale[j])),
+                        b,
+                    );
+                }
+            }
+            Some(rank) => {
+                let (rows, b) = rank.svd.row_form(rhs, rank.rank)?;
+                for (row, b) in rows.iter().zip(b) {
+                    prog.equal((0..map.columns()).map(|j| (j, row[j] * self.scale[j])), b);
+                }
+            }
+        }
+        Some(())
+    }
+
+    /// The dual of the balance rows as a vector of G_c's rows (w with w · G_c f = y · rows).
+    pub fn balance_dual(&self, y: &[f64]) -> Vec<f64> {
+        match self.rows {
+            None => y.to_vec(),
+            Some(rank) => rank.svd.from_row_dual(y, rank.rank),
         }
     }
 

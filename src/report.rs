@@ -15,8 +15,9 @@ use crate::closure::{Reason, Verdict};
 use crate::contact::Space;
 use crate::error::{Error, ErrorKind};
 use crate::friction::FrictionReason;
+use crate::geometry::Shape;
 use crate::loads::{Hold, LoadReason};
-use crate::model::{Grasp, Id};
+use crate::model::{Grasp, Id, Origin};
 use crate::quality::{Epsilon, Quality};
 use crate::Analysis;
 
@@ -41,6 +42,9 @@ pub struct Report<'a> {
     pub space: &'static str,
     pub wrench_dim: usize,
     pub characteristic_length: f64,
+    /// `object.shape`, summarised, when the file gave one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeRecord<'a>>,
     pub contacts: Vec<ContactRecord<'a>>,
     pub grasp_map: Rows<'a>,
     pub rank: usize,
@@ -120,6 +124,81 @@ pub struct ContactRecord<'a> {
     pub gamma: Option<f64>,
     pub max_normal_force: Option<f64>,
     pub columns: Columns,
+    /// For a gripper's contact: the gripper's name, or its index (from 0) when unnamed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gripper: Option<GripperRef<'a>>,
+    /// For a gripper's contact: `"+"` or `"-"`, the jaw's side of the axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jaw: Option<&'static str>,
+    /// `"surface"` for a contact whose normal came from the object's shape.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub normal_from: Option<&'static str>,
+}
+
+/// A gripper named or numbered.
+#[derive(Debug)]
+pub enum GripperRef<'a> {
+    Name(&'a str),
+    Index(usize),
+}
+
+impl Serialize for GripperRef<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            GripperRef::Name(n) => s.serialize_str(n),
+            GripperRef::Index(i) => s.serialize_u64(*i as u64),
+        }
+    }
+}
+
+/// `shape`: the kind and size of the object's shape.
+#[derive(Debug, Serialize)]
+pub struct ShapeRecord<'a> {
+    pub kind: &'static str,
+    /// box: full edge lengths.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub size: Option<[f64; 3]>,
+    /// sphere and cylinder.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// cylinder (along z).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub length: Option<f64>,
+    /// mesh: the file as given, its triangle count and bounding box.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub triangles: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<[[f64; 3]; 2]>,
+}
+
+impl<'a> ShapeRecord<'a> {
+    fn new(shape: &'a Shape) -> Self {
+        let mut r = ShapeRecord {
+            kind: shape.kind(),
+            size: None,
+            radius: None,
+            length: None,
+            path: None,
+            triangles: None,
+            bounds: None,
+        };
+        match shape {
+            Shape::Box { size } => r.size = Some(*size),
+            Shape::Sphere { radius } => r.radius = Some(*radius),
+            Shape::Cylinder { radius, length } => {
+                r.radius = Some(*radius);
+                r.length = Some(*length);
+            }
+            Shape::Mesh(m) => {
+                r.path = Some(&m.path);
+                r.triangles = Some(m.triangles);
+                r.bounds = Some([m.bounds.0, m.bounds.1]);
+            }
+        }
+        r
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -307,6 +386,18 @@ impl<'a> Report<'a> {
                 gamma: c.model.gamma(),
                 max_normal_force: c.max_normal_force,
                 columns: Columns(map.range(i)),
+                gripper: match &c.origin {
+                    Some(Origin::Gripper { index, name, .. }) => Some(match name {
+                        Some(n) => GripperRef::Name(n),
+                        None => GripperRef::Index(*index),
+                    }),
+                    _ => None,
+                },
+                jaw: match &c.origin {
+                    Some(Origin::Gripper { jaw, .. }) => Some(jaw.sign()),
+                    _ => None,
+                },
+                normal_from: matches!(c.origin, Some(Origin::SurfaceNormal)).then_some("surface"),
             })
             .collect();
         let closure = &analysis.closure;
@@ -355,6 +446,7 @@ impl<'a> Report<'a> {
             space: space_name(grasp.space),
             wrench_dim: map.wrench_dim(),
             characteristic_length: map.length,
+            shape: grasp.shape.as_ref().map(ShapeRecord::new),
             contacts,
             grasp_map: Rows(&map.g),
             rank: analysis.rank.rank,

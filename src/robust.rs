@@ -71,9 +71,25 @@ pub fn robust(
     quality: bool,
     settings: &Settings,
 ) -> Result<Robust, Error> {
+    // Sampled coefficients stay in the ranges a file may give (μ ≤ max_mu, γ ≤ max_mu times
+    // the grasp's size max(ℓ, L)), where lognormal noise of large σ would leave them.
+    let size = {
+        let positions: Vec<_> = grasp.contacts.iter().map(|c| c.position()).collect();
+        let (_, spread) = crate::grasp_map::centroid_and_spread(&positions);
+        spread.max(grasp.characteristic_length())
+    };
     let results: Vec<Sample> = (0..samples)
         .into_par_iter()
-        .map(|i| sample(&perturbed(grasp, noise, seed, i as u64), quality, settings))
+        .map(|i| {
+            let g = perturbed(
+                grasp,
+                noise,
+                seed,
+                i as u64,
+                (settings.max_mu, settings.max_mu * size),
+            );
+            sample(&g, quality, settings)
+        })
         .collect::<Result<_, Error>>()?;
     let n = samples;
     let closed = results.iter().filter(|s| s.closed).count();
@@ -102,8 +118,16 @@ pub fn robust(
     })
 }
 
-/// The grasp with sample `i`'s noise (README, "The odds under noise").
-pub fn perturbed(grasp: &Grasp, noise: &Uncertainty, seed: u64, i: u64) -> Grasp {
+/// The grasp with sample `i`'s noise (README, "The odds under noise"); sampled μ are held
+/// in [1e-100, `max_mu`] and γ in [1e-100, `max_gamma`].
+pub fn perturbed(
+    grasp: &Grasp,
+    noise: &Uncertainty,
+    seed: u64,
+    i: u64,
+    (max_mu, max_gamma): (f64, f64),
+) -> Grasp {
+    const LEAST: f64 = 1e-100;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(i);
     let mut g = || -> f64 { StandardNormal.sample(&mut rng) };
@@ -126,14 +150,15 @@ pub fn perturbed(grasp: &Grasp, noise: &Uncertainty, seed: u64, i: u64) -> Grasp
             }
         }
         let (gm, gg) = (g(), g());
-        let (fm, fg) = ((noise.mu * gm).exp(), (noise.mu * gg).exp());
+        let mu_of = |mu: f64| (mu * (noise.mu * gm).exp()).clamp(LEAST, max_mu);
+        let gamma_of = |gamma: f64| (gamma * (noise.mu * gg).exp()).clamp(LEAST, max_gamma);
         c.model = match c.model {
             ContactModel::Frictionless => ContactModel::Frictionless,
-            ContactModel::PlanarFriction { mu } => ContactModel::PlanarFriction { mu: mu * fm },
-            ContactModel::PointFriction { mu } => ContactModel::PointFriction { mu: mu * fm },
+            ContactModel::PlanarFriction { mu } => ContactModel::PlanarFriction { mu: mu_of(mu) },
+            ContactModel::PointFriction { mu } => ContactModel::PointFriction { mu: mu_of(mu) },
             ContactModel::SoftFinger { mu, gamma } => ContactModel::SoftFinger {
-                mu: mu * fm,
-                gamma: gamma * fg,
+                mu: mu_of(mu),
+                gamma: gamma_of(gamma),
             },
         };
     }

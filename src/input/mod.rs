@@ -7,8 +7,10 @@
 //! never silently ignored.
 
 pub mod document;
+pub mod write;
 
 use std::ops::Range;
+use std::path::Path;
 
 use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Vector3};
 
@@ -17,7 +19,8 @@ use document::{Node, Value};
 use crate::contact::{ContactModel, ContactType, Space};
 use crate::error::InputError;
 use crate::frames;
-use crate::model::{Contact, Expect, Grasp, Id, Load, Uncertainty};
+use crate::geometry::{self, Shape};
+use crate::model::{Contact, Expect, Grasp, Id, Jaw, Load, Origin, Uncertainty};
 use crate::settings::Settings;
 
 type Result<T> = std::result::Result<T, InputError>;
@@ -31,10 +34,25 @@ const TOP_KEYS: &[&str] = &[
     "object",
     "defaults",
     "contact",
+    "gripper",
     "load",
     "uncertainty",
     "expect",
 ];
+const GRIPPER_KEYS: &[&str] = &[
+    "type",
+    "name",
+    "center",
+    "axis",
+    "width",
+    "frame",
+    "contact",
+    "mu",
+    "gamma",
+    "pad_radius",
+    "max_normal_force",
+];
+const SHAPE_KEYS: &[&str] = &["box", "sphere", "cylinder", "mesh"];
 const UNCERTAINTY_KEYS: &[&str] = &["position", "normal", "mu", "samples", "seed"];
 const OBJECT_KEYS: &[&str] = &[
     "position",
@@ -42,6 +60,7 @@ const OBJECT_KEYS: &[&str] = &[
     "rotation",
     "angle",
     "characteristic_length",
+    "shape",
 ];
 const DEFAULT_KEYS: &[&str] = &["type", "mu", "gamma", "max_normal_force"];
 const CONTACT_KEYS: &[&str] = &[
@@ -94,12 +113,18 @@ const SYNONYMS: &[(&str, &str)] = &[
     ("force_limit", "max_normal_force"),
 ];
 
-/// Parse and validate one TOML grasp file. Errors carry line and column where known.
+/// Parse and validate one TOML grasp file. Errors carry line and column where known. A mesh
+/// path is taken relative to the current directory.
 pub fn parse_grasp(text: &str, settings: &Settings) -> Result<Grasp> {
-    parse_toml(text, settings).map_err(|e| e.locate(text))
+    parse_grasp_at(text, settings, None)
 }
 
-fn parse_toml(text: &str, settings: &Settings) -> Result<Grasp> {
+/// [`parse_grasp`] for a file in the directory `base` (a mesh path is relative to it).
+pub fn parse_grasp_at(text: &str, settings: &Settings, base: Option<&Path>) -> Result<Grasp> {
+    parse_toml(text, settings, base).map_err(|e| e.locate(text))
+}
+
+fn parse_toml(text: &str, settings: &Settings, base: Option<&Path>) -> Result<Grasp> {
     if text.len() > MAX_INPUT_BYTES {
         return Err(InputError::new(format!(
             "file is {} bytes; grasp files are limited to {} bytes",
@@ -112,7 +137,7 @@ fn parse_toml(text: &str, settings: &Settings) -> Result<Grasp> {
         err.span = span;
         err
     })?;
-    walk(&doc, Some(text), None, settings)
+    walk(&doc, Some(text), None, settings, base)
 }
 
 /// Parse and validate one JSON Lines record: a JSON object with the keys of the TOML
@@ -122,6 +147,7 @@ pub fn parse_json_grasp(
     text: &str,
     line: usize,
     settings: &Settings,
+    base: Option<&Path>,
 ) -> (Option<Id>, Result<Grasp>) {
     let at_line = |mut e: InputError, column: Option<usize>| {
         e.line = Some(line);
@@ -158,7 +184,7 @@ pub fn parse_json_grasp(
             return (None, Err(at_line(e, None)));
         }
     };
-    let result = walk(&doc, None, id.clone(), settings).map(|mut grasp| {
+    let result = walk(&doc, None, id.clone(), settings, base).map(|mut grasp| {
         if grasp.expect.present {
             grasp.expect.line = Some(line);
         }
@@ -169,7 +195,13 @@ pub fn parse_json_grasp(
 
 /// The validation walk over a document, whichever reader made it. `text` (TOML) gives the
 /// `[expect]` table its line; `id` (JSON Lines) is the record's and is not a key to check.
-fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> Result<Grasp> {
+fn walk(
+    doc: &Node,
+    text: Option<&str>,
+    id: Option<Id>,
+    settings: &Settings,
+    base: Option<&Path>,
+) -> Result<Grasp> {
     let mut root = match &doc.value {
         Value::Table(_) => table(doc, "")?,
         _ => {
@@ -199,7 +231,11 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
             }
         },
     };
-    let ctx = Ctx { space, settings };
+    let mut ctx = Ctx {
+        space,
+        settings,
+        shape: None,
+    };
 
     let mut object_pose = IsometryMatrix3::identity();
     let mut characteristic_length = None;
@@ -217,6 +253,9 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
             characteristic_length = Some(positive(l, &obj.key("characteristic_length"))?);
             length_span = l.span();
         }
+        if let Some(v) = obj.get("shape") {
+            ctx.shape = Some(ctx.shape(v, &obj.key("shape"), base)?);
+        }
     }
 
     let defaults = match root.get("defaults") {
@@ -232,14 +271,18 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
         Some(v) => array_of_tables(v, "contact")?,
         None => Vec::new(),
     };
-    if contact_tables.is_empty() {
+    let gripper_tables = match root.get("gripper") {
+        Some(v) => array_of_tables(v, "gripper")?,
+        None => Vec::new(),
+    };
+    if contact_tables.is_empty() && gripper_tables.is_empty() {
         return Err(InputError::at_key(
             "contact",
             None,
-            "is missing: a grasp needs at least one [[contact]] table",
+            "is missing: a grasp needs at least one [[contact]] table (or a [[gripper]])",
         ));
     }
-    let mut contacts = Vec::with_capacity(contact_tables.len());
+    let mut contacts = Vec::with_capacity(contact_tables.len() + 2 * gripper_tables.len());
     for t in &contact_tables {
         contacts.push(ctx.contact(t, defaults.as_ref(), &object_pose)?);
     }
@@ -249,6 +292,9 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
         &contacts,
         characteristic_length.map(|l| (l, length_span)),
     )?;
+    for (index, t) in gripper_tables.iter().enumerate() {
+        contacts.extend(ctx.gripper(index, t, defaults.as_ref(), &object_pose)?);
+    }
 
     let mut loads = Vec::new();
     if let Some(v) = root.get("load") {
@@ -291,6 +337,7 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
         name,
         space,
         characteristic_length,
+        shape: ctx.shape,
         object_pose,
         contacts,
         loads,
@@ -303,6 +350,8 @@ fn walk(doc: &Node, text: Option<&str>, id: Option<Id>, settings: &Settings) -> 
 struct Ctx<'s> {
     space: Space,
     settings: &'s Settings,
+    /// `object.shape`, once read.
+    shape: Option<Shape>,
 }
 
 impl Ctx<'_> {
@@ -321,9 +370,38 @@ impl Ctx<'_> {
             Some(v) => self.point(v, &t.key("position"))?,
             None => return Err(t.missing("position", "a contact point")),
         };
-        let rotation = match self.orientation(t, true)? {
-            Some(r) => r,
-            None => {
+        // `normal = "surface"`: the shape's inward normal there (set once the position is
+        // in the object frame, below).
+        let surface = match t.get("normal").map(|v| (v, &v.value)) {
+            Some((v, Value::String(s))) if s == "surface" => Some(v),
+            Some((v, Value::String(s))) => {
+                return Err(InputError::at_key(
+                    &t.key("normal"),
+                    v.span(),
+                    format!(
+                        "must be an array of {} numbers (or \"surface\"), got \"{}\"",
+                        self.space.dim(),
+                        s
+                    ),
+                ))
+            }
+            _ => None,
+        };
+        let rotation = match (surface, self.orientation_but(t, true, surface.is_some())?) {
+            (None, Some(r)) => r,
+            (Some(_), None) => Rotation3::identity(),
+            (Some(_), Some(_)) => {
+                let (k, v) = ["rotation", "quaternion", "angle"]
+                    .into_iter()
+                    .find_map(|k| t.get(k).map(|v| (k, v)))
+                    .expect("an orientation key was given");
+                return Err(InputError::at_key(
+                    &t.key(k),
+                    v.span(),
+                    "conflicts with normal: give exactly one of normal, rotation or quaternion",
+                ));
+            }
+            (None, None) => {
                 let allowed = match self.space {
                     Space::Spatial => "normal, rotation or quaternion",
                     Space::Planar => "normal, angle or rotation",
@@ -361,14 +439,40 @@ impl Ctx<'_> {
                 ));
             }
         }
+        if let Some(v) = surface {
+            pose.rotation = self.surface_normal(t, v, &pose.translation.vector)?;
+        }
 
+        let (model, max_normal_force) = self.model(t, defaults, "type")?;
+        Ok(Contact {
+            name,
+            model,
+            pose,
+            max_normal_force,
+            origin: surface.map(|_| Origin::SurfaceNormal),
+        })
+    }
+
+    /// A contact's model and force limit from its table (`type_key` names its type there:
+    /// `type` for a contact, `contact` for a gripper's jaws) and `[defaults]`. A gripper may
+    /// give `pad_radius` r instead of γ: γ = (2/3) μ r, a uniformly loaded disc.
+    fn model(
+        &self,
+        t: &Table,
+        defaults: Option<&Table>,
+        type_key: &str,
+    ) -> Result<(ContactModel, Option<f64>)> {
         let lookup = |key: &str| lookup(t, defaults, key);
-        let (kind, kind_key) = match lookup("type") {
+        let typed = t
+            .get(type_key)
+            .map(|v| (t.key(type_key), v))
+            .or_else(|| defaults.and_then(|d| d.get("type").map(|v| (d.key("type"), v))));
+        let (kind, kind_key) = match typed {
             None => {
                 return Err(t.missing(
-                    "type",
+                    type_key,
                     "one of \"frictionless\", \"point-with-friction\", \"soft-finger\" \
-                     (here or in [defaults])",
+                     (here or as type in [defaults])",
                 ))
             }
             Some((key, v)) => {
@@ -408,23 +512,253 @@ impl Ctx<'_> {
                 ));
             }
         }
-        let gamma = coefficient(t, defaults, "gamma", kind.uses_gamma(), kind)?;
+        let gamma = match (t.get("pad_radius"), t.get("gamma")) {
+            (Some(_), Some(g)) => {
+                return Err(InputError::at_key(
+                    &t.key("gamma"),
+                    g.span(),
+                    "conflicts with pad_radius: give one of them (γ = (2/3)·μ·pad_radius)",
+                ))
+            }
+            (Some(r), None) if kind.uses_gamma() => {
+                let radius = positive(r, &t.key("pad_radius"))?;
+                let mu = mu.as_ref().map_or(0.0, |(_, _, mu)| *mu);
+                Some(2.0 / 3.0 * mu * radius)
+            }
+            (Some(r), None) => {
+                return Err(InputError::at_key(
+                    &t.key("pad_radius"),
+                    r.span(),
+                    format!(
+                        "has no meaning for a \"{}\" contact: remove it or change the type",
+                        kind.as_str()
+                    ),
+                ))
+            }
+            (None, _) => {
+                coefficient(t, defaults, "gamma", kind.uses_gamma(), kind)?.map(|(_, _, x)| x)
+            }
+        };
         let max_normal_force = lookup("max_normal_force")
             .map(|(key, v)| positive(v, &key))
             .transpose()?;
-        let model = ContactModel::new(
-            self.space,
-            kind,
-            mu.map(|(_, _, x)| x),
-            gamma.map(|(_, _, x)| x),
-        )
-        .map_err(|why| InputError::at_key(&kind_key.0, kind_key.1, why))?;
-        Ok(Contact {
-            name,
-            model,
-            pose,
-            max_normal_force,
-        })
+        let model = ContactModel::new(self.space, kind, mu.map(|(_, _, x)| x), gamma)
+            .map_err(|why| InputError::at_key(&kind_key.0, kind_key.1, why))?;
+        Ok((model, max_normal_force))
+    }
+
+    /// `object.shape`: exactly one of `box = [x, y, z]` (full edge lengths), `sphere = r`,
+    /// `cylinder = [r, length]` (axis z), `mesh = "file.obj"` (or .stl, relative to `base`).
+    fn shape(&self, v: &Node, key: &str, base: Option<&Path>) -> Result<Shape> {
+        if self.space == Space::Planar {
+            return Err(InputError::at_key(
+                key,
+                v.span(),
+                "is for spatial grasps: shapes and grippers are three-dimensional",
+            ));
+        }
+        let t = table(v, key)?;
+        t.check_keys(SHAPE_KEYS)?;
+        if t.entries.len() != 1 {
+            return Err(InputError::at_key(
+                key,
+                v.span(),
+                "must give exactly one of box, sphere, cylinder or mesh",
+            ));
+        }
+        let (kind, _, value) = t.entries[0];
+        let k = t.key(kind);
+        let positive_at = |x: f64, i: usize| -> Result<f64> {
+            if x > 0.0 {
+                Ok(x)
+            } else {
+                Err(InputError::at_key(
+                    &format!("{k}[{i}]"),
+                    value.span(),
+                    format!("must be > 0, got {x}"),
+                ))
+            }
+        };
+        match kind {
+            "box" => {
+                let size = vector(value, &k, 3)?;
+                for (i, &x) in size.iter().enumerate() {
+                    positive_at(x, i)?;
+                }
+                Ok(Shape::Box {
+                    size: [size[0], size[1], size[2]],
+                })
+            }
+            "sphere" => Ok(Shape::Sphere {
+                radius: positive(value, &k)?,
+            }),
+            "cylinder" => {
+                let v = vector(value, &k, 2)?;
+                Ok(Shape::Cylinder {
+                    radius: positive_at(v[0], 0)?,
+                    length: positive_at(v[1], 1)?,
+                })
+            }
+            _ => {
+                let path = string(value, &k)?;
+                let file = match base {
+                    Some(dir) if Path::new(&path).is_relative() => dir.join(&path),
+                    _ => Path::new(&path).to_path_buf(),
+                };
+                let mesh = geometry::Mesh::read(&path, &file).map_err(|why| {
+                    InputError::at_key(&k, value.span(), format!("(\"{path}\") {why}"))
+                })?;
+                Ok(Shape::Mesh(std::sync::Arc::new(mesh)))
+            }
+        }
+    }
+
+    /// The frame of a `normal = "surface"` contact at `at` (object frame): the shape's
+    /// inward normal there, theory §2's frame around it.
+    fn surface_normal(&self, t: &Table, v: &Node, at: &Vector3<f64>) -> Result<Rotation3<f64>> {
+        let Some(shape) = &self.shape else {
+            return Err(InputError::at_key(
+                &t.key("normal"),
+                v.span(),
+                "is \"surface\", which needs object.shape (box, sphere, cylinder or mesh)",
+            ));
+        };
+        let (_, distance, normal) = shape.surface_at(at);
+        let allowed = geometry::SURFACE_TOLERANCE * shape.size();
+        if distance > allowed {
+            return Err(InputError::at_key(
+                &t.key("position"),
+                t.get("position").and_then(|v| v.span()),
+                format!(
+                    "is {distance:e} from the {} surface (at most {allowed:e}, {:e} of its size, for normal = \"surface\")",
+                    shape.kind(),
+                    geometry::SURFACE_TOLERANCE
+                ),
+            ));
+        }
+        let Some(n) = normal else {
+            return Err(InputError::at_key(
+                &t.key("position"),
+                t.get("position").and_then(|v| v.span()),
+                format!(
+                    "lies where faces of the {} meet (an edge or a vertex), where the surface has no single normal: give the normal explicitly",
+                    shape.kind()
+                ),
+            ));
+        };
+        frames::frame_from_normal3([n.x, n.y, n.z])
+            .map_err(|why| InputError::at_key(&t.key("normal"), v.span(), why))
+    }
+
+    /// A `[[gripper]]` table: a parallel jaw closing on the object along its axis, two
+    /// contacts (the jaw on the +axis side first).
+    fn gripper(
+        &self,
+        index: usize,
+        t: &Table,
+        defaults: Option<&Table>,
+        object_pose: &IsometryMatrix3<f64>,
+    ) -> Result<Vec<Contact>> {
+        t.check_keys(GRIPPER_KEYS)?;
+        let name = t
+            .get("name")
+            .map(|v| string(v, &t.key("name")))
+            .transpose()?;
+        let label = name.clone().unwrap_or_else(|| t.path.clone());
+        match t.get("type") {
+            None => return Err(t.missing("type", "\"parallel-jaw\"")),
+            Some(v) => {
+                let kind = string(v, &t.key("type"))?;
+                if kind != "parallel-jaw" {
+                    return Err(InputError::at_key(
+                        &t.key("type"),
+                        v.span(),
+                        format!("must be \"parallel-jaw\", got \"{kind}\""),
+                    ));
+                }
+            }
+        }
+        let Some(shape) = &self.shape else {
+            return Err(InputError::at_key(
+                &t.path,
+                t.span.clone(),
+                "needs object.shape to close on (box, sphere, cylinder or mesh)",
+            ));
+        };
+        let need = |key: &str, what: &str| t.get(key).ok_or_else(|| t.missing(key, what));
+        let center = self.point(need("center", "the jaws' midpoint")?, &t.key("center"))?;
+        let axis_v = need("axis", "the closing axis")?;
+        let axis = vector(axis_v, &t.key("axis"), 3)?;
+        let axis = crate::vector::try_unit(&axis)
+            .map(Vector3::from_vec)
+            .ok_or_else(|| {
+                InputError::at_key(&t.key("axis"), axis_v.span(), "must be a non-zero vector")
+            })?;
+        let width = positive(need("width", "the opening, a length")?, &t.key("width"))?;
+        let world = match t.get("frame") {
+            None => false,
+            Some(v) => match string(v, &t.key("frame"))?.as_str() {
+                "object" => false,
+                "world" => true,
+                other => {
+                    return Err(InputError::at_key(
+                        &t.key("frame"),
+                        v.span(),
+                        format!("must be \"object\" or \"world\", got \"{other}\""),
+                    ))
+                }
+            },
+        };
+        let (center, axis) = if world {
+            let inv = object_pose.inverse();
+            (
+                inv.transform_point(&center.into()).coords,
+                inv.rotation * axis,
+            )
+        } else {
+            (center, axis)
+        };
+        let (model, max_normal_force) = self.model(t, defaults, "contact")?;
+        let mut out = Vec::with_capacity(2);
+        for (jaw, sign) in [(Jaw::Plus, 1.0), (Jaw::Minus, -1.0)] {
+            let start = center + axis * (sign * width / 2.0);
+            let dir = axis * -sign;
+            let fail = |why: &str| {
+                InputError::at_key(
+                    &t.path,
+                    t.span.clone(),
+                    format!("(\"{label}\"): the jaw on the {} side {why}", jaw.sign()),
+                )
+            };
+            if shape.contains(&start) {
+                return Err(fail(
+                    "starts inside the object: open the gripper wider (width)",
+                ));
+            }
+            let Some(hit) = shape.first_hit(&start, &dir, width) else {
+                return Err(fail(
+                    "meets nothing as it closes: move center or turn axis toward the object",
+                ));
+            };
+            let rotation = frames::frame_from_normal3([
+                hit.inward_normal.x,
+                hit.inward_normal.y,
+                hit.inward_normal.z,
+            ])
+            .map_err(|why| fail(&why.to_string()))?;
+            out.push(Contact {
+                name: Some(format!("{label} {}", jaw.sign())),
+                model,
+                pose: IsometryMatrix3::from_parts(Translation3::from(hit.point), rotation),
+                max_normal_force,
+                origin: Some(Origin::Gripper {
+                    index,
+                    name: name.clone(),
+                    jaw,
+                }),
+            });
+        }
+        Ok(out)
     }
 
     /// What the normalised grasp maps of theory §3 would overflow at (§7), refused here,
@@ -532,6 +866,7 @@ impl Ctx<'_> {
                     name,
                     wrench,
                     point: None,
+                    mass: None,
                 })
             }
             (None, Some(m)) => {
@@ -586,6 +921,7 @@ impl Ctx<'_> {
                     name,
                     wrench,
                     point: Some(c),
+                    mass: Some((mass, g)),
                 })
             }
             (None, None) => Err(t.missing(
@@ -605,6 +941,16 @@ impl Ctx<'_> {
     /// The orientation keys of a table: at most one of them. For contacts (`contact`) a
     /// `normal` is allowed too.
     fn orientation(&self, t: &Table, contact: bool) -> Result<Option<Rotation3<f64>>> {
+        self.orientation_but(t, contact, false)
+    }
+
+    /// [`Ctx::orientation`], leaving `normal` out when `surface` (it is `"surface"` there).
+    fn orientation_but(
+        &self,
+        t: &Table,
+        contact: bool,
+        surface: bool,
+    ) -> Result<Option<Rotation3<f64>>> {
         let (allowed, refused): (&[&str], &[&str]) = match (self.space, contact) {
             (Space::Spatial, true) => (&["normal", "rotation", "quaternion"], &["angle"]),
             (Space::Spatial, false) => (&["rotation", "quaternion"], &["angle"]),
@@ -626,6 +972,7 @@ impl Ctx<'_> {
         }
         let given: Vec<(&str, &Node)> = allowed
             .iter()
+            .filter(|&&k| !(surface && k == "normal"))
             .filter_map(|&k| t.get(k).map(|v| (k, v)))
             .collect();
         if given.len() > 1 {
@@ -824,16 +1171,16 @@ pub const MAX_SAMPLES: u64 = 10_000_000;
 /// `[uncertainty]`: noise scales (≥ 0) and the sampling's size and seed.
 fn uncertainty(t: &Table) -> Result<Uncertainty> {
     t.check_keys(UNCERTAINTY_KEYS)?;
-    let scale = |key: &str, what: &str| -> Result<f64> {
+    let scale = |key: &str, what: &str, largest: f64| -> Result<f64> {
         match t.get(key) {
             None => Ok(0.0),
             Some(v) => {
                 let x = number(v, &t.key(key))?;
-                if x < 0.0 {
+                if !(0.0..=largest).contains(&x) {
                     return Err(InputError::at_key(
                         &t.key(key),
                         v.span(),
-                        format!("must be ≥ 0 ({what}), got {x}"),
+                        format!("must be from 0 to {largest:e} ({what}), got {x}"),
                     ));
                 }
                 Ok(x)
@@ -859,9 +1206,9 @@ fn uncertainty(t: &Table) -> Result<Uncertainty> {
         Ok(x as u64)
     };
     Ok(Uncertainty {
-        position: scale("position", "σ of the position noise, a length")?,
-        normal: scale("normal", "σ of the normal noise, in radians")?,
-        mu: scale("mu", "σ of the lognormal friction noise")?,
+        position: scale("position", "σ of the position noise, a length", 1e100)?,
+        normal: scale("normal", "σ of the normal noise, in radians", 1e3)?,
+        mu: scale("mu", "σ of the lognormal friction noise", 10.0)?,
         samples: whole("samples", 1000, 1..=MAX_SAMPLES)? as usize,
         seed: whole("seed", 0, 0..=(1 << 53))?,
     })

@@ -35,15 +35,33 @@ fn scaled(json: &serde_json::Value, scale: f64) -> Rec {
 
 /// The friction certificates, checked by the tests' own checker at their scales: the
 /// internal force as a force-closure certificate at `upper`, the unresisted wrench as a
-/// dual one at `lower`.
+/// dual one at `lower`. A bracket wider than 1e-6 is only allowed where `at` (the grasp
+/// analysed with its coefficients scaled) shows the grasp on the boundary between the ends.
 fn check_friction_certificates(json: &serde_json::Value) {
+    check_friction_certificates_at(json, None)
+}
+
+fn check_friction_certificates_at(json: &serde_json::Value, at: Option<&dyn Fn(f64) -> Rec>) {
     let f = &json["friction"];
     let (lower, upper) = match f["min_scale"].as_object() {
         Some(b) => (b["lower"].as_f64().unwrap(), b["upper"].as_f64().unwrap()),
         None => return,
     };
     assert!(lower <= upper);
-    assert!(upper - lower <= 1e-6 * upper, "gap {lower} {upper}");
+    if upper - lower > 1e-6 * upper {
+        // Where no certificate exists that close to λ*: inside the bracket the grasp sits
+        // on the boundary (margin 0 to the band's precision), neither closed nor
+        // certifiably open.
+        let at = at.unwrap_or_else(|| panic!("gap [{lower}, {upper}]"));
+        for t in [0.25, 0.5, 0.75] {
+            let rec = at(lower + t * (upper - lower));
+            let margin = rec.closure.margin.unwrap_or(0.0);
+            assert!(
+                margin.abs() <= 1e-6,
+                "gap [{lower}, {upper}] with margin {margin} inside"
+            );
+        }
+    }
     if let Some(force) = f["internal_force"].as_array() {
         let mut rec = scaled(json, upper.max(1e-300));
         rec.force_closure = true;
@@ -235,7 +253,14 @@ proptest! {
             "[object]\nposition = [3.0, -2.0, 1.0]\nquaternion = [{}, 0.0, 0.0, {}]\n",
             (angle / 2.0).cos(), (angle / 2.0).sin()
         );
-        for other in [friction_of(&toml(&scaled_cs, "", false)), friction_of(&toml(&moved, &header, true))] {
+        let at = |cs: Vec<C>, header: String, world: bool| move |x: f64| {
+            let scaled: Vec<C> = cs.iter().map(|c| C { mu: c.mu * x, gamma: c.gamma * x, ..c.clone() }).collect();
+            analyze_text(&toml(&scaled, &header, world))
+        };
+        for (other, at) in [
+            (friction_of(&toml(&scaled_cs, "", false)), at(scaled_cs.clone(), String::new(), false)),
+            (friction_of(&toml(&moved, &header, true)), at(moved.clone(), header.clone(), true)),
+        ] {
             let (a, b) = (&base["friction"], &other["friction"]);
             prop_assert_eq!(&a["reason"], &b["reason"]);
             if let (Some(x), Some(y)) = (a["min_scale"].as_object(), b["min_scale"].as_object()) {
@@ -244,9 +269,9 @@ proptest! {
                 // Both brackets hold λ*: they overlap (to the solver's accuracy).
                 prop_assert!(xl <= yu * (1.0 + 1e-6) && yl <= xu * (1.0 + 1e-6), "{} vs {}", a, b);
             }
-            check_friction_certificates(&other);
+            check_friction_certificates_at(&other, Some(&at));
         }
-        check_friction_certificates(&base);
+        check_friction_certificates_at(&base, Some(&at(cs.clone(), String::new(), false)));
     }
 }
 
