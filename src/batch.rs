@@ -251,7 +251,8 @@ pub enum InputFormat {
 }
 
 impl InputFormat {
-    fn is_json_lines(self, source: &Source) -> bool {
+    /// Whether `source` is read as JSON Lines.
+    pub fn is_json_lines(self, source: &Source) -> bool {
         match (self, source) {
             (InputFormat::JsonLines, _) => true,
             (InputFormat::Toml, _) | (InputFormat::Auto, Source::Stdin) => false,
@@ -547,4 +548,101 @@ pub fn analyze(
     } else {
         ExitStatus::Success
     })
+}
+
+/// Where `grasp contacts` writes.
+#[derive(Debug, Clone, Copy)]
+pub enum ContactsOutput<'a> {
+    /// One grasp, on `out`.
+    Stdout,
+    /// One file per grasp in this directory: `NAME.toml` after its input file, and for a
+    /// JSON Lines record `NAME-LINE.toml`.
+    Directory(&'a Path),
+}
+
+/// `grasp contacts`: every grasp written back as a plain grasp file, every contact explicit
+/// ([`crate::input::write::plain`]). A grasp that cannot be loaded, or a file that cannot be
+/// written, is reported on `err` and the run goes on. A file is never written over its own
+/// input, nor twice in one run.
+pub fn contacts(
+    entries: Vec<Entry>,
+    input: InputFormat,
+    settings: &crate::Settings,
+    output: ContactsOutput<'_>,
+    pool: &rayon::ThreadPool,
+    out: &mut dyn io::Write,
+    err: &mut dyn io::Write,
+) -> io::Result<ExitStatus> {
+    let mut bad = false;
+    let mut written: std::collections::BTreeSet<PathBuf> = Default::default();
+    for_each_ordered(
+        pool,
+        jobs(entries, input),
+        512,
+        |job| {
+            let (name, input_file) = match &job {
+                Job::Toml(Source::Path(p)) => (file_stem(p), Some(p.clone())),
+                Job::Toml(Source::Stdin) => ("stdin".to_string(), None),
+                Job::Record { source, line, .. } => {
+                    let file = source.rsplit_once(':').map_or(source.as_str(), |s| s.0);
+                    (format!("{}-{line}", file_stem(Path::new(file))), None)
+                }
+                Job::Failed { .. } => (String::new(), None),
+            };
+            let loaded = job.load(settings);
+            let text = match &loaded.result {
+                Ok(g) => Ok(crate::input::write::plain(g, &loaded.source)),
+                Err(e) => Err(ErrorRecord::new(&loaded.source, loaded.id.as_ref(), e).human()),
+            };
+            (loaded.source, text, name, input_file)
+        },
+        |(source, text, name, input_file)| -> io::Result<()> {
+            let text = match text {
+                Ok(text) => text,
+                Err(human) => {
+                    bad = true;
+                    let _ = writeln!(err, "{human}");
+                    return Ok(());
+                }
+            };
+            let dir = match output {
+                ContactsOutput::Stdout => return out.write_all(text.as_bytes()),
+                ContactsOutput::Directory(dir) => dir,
+            };
+            let target = dir.join(format!("{name}.toml"));
+            let same_as_input = input_file.as_ref().is_some_and(
+                |i| matches!((i.canonicalize(), target.canonicalize()), (Ok(a), Ok(b)) if a == b),
+            );
+            let problem = if same_as_input {
+                Some("is the input itself: write into another directory".to_string())
+            } else if !written.insert(target.clone()) {
+                Some("was already written for an earlier input of the same name".to_string())
+            } else {
+                std::fs::write(&target, text.as_bytes())
+                    .err()
+                    .map(|e| format!("cannot be written: {e}"))
+            };
+            if let Some(why) = problem {
+                bad = true;
+                let _ = writeln!(
+                    err,
+                    "error: {source}: the output {} {why}",
+                    target.display()
+                );
+            }
+            Ok(())
+        },
+    )?;
+    Ok(if bad {
+        ExitStatus::Error
+    } else {
+        ExitStatus::Success
+    })
+}
+
+/// A file's name without its extension, lossily (for output names).
+fn file_stem(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "grasp".into())
 }

@@ -220,7 +220,10 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         };
         // A verdict from the intrinsic program: theory's margin must have its sign. If the
         // latest reported solve disagrees, solve that program again as this stage did.
+        // Inside the band both numbers are rounding noise around zero and either sign is
+        // honest; the verdict says so.
         let same_sign = |a: Option<f64>| match (a, s) {
+            (_, Some(b)) if b.abs() <= band => true,
             (Some(a), Some(b)) => (a > 0.0) == (b > 0.0),
             (a, b) => a.is_none() == b.is_none(),
         };
@@ -393,7 +396,7 @@ fn proves_closure(map: &GraspMap, rank: &Rank, f: &[f64]) -> Result<(), certific
         let fi: Vec<f64> = f[map.range(i)].iter().map(|x| x / total).collect();
         let (rows, count) = model.primal_rows(&fi);
         for &(slack, coefficient, _) in &rows[..count] {
-            if !(slack > 8.0 * (1.0 + coefficient) * delta) {
+            if slack.is_nan() || slack <= 8.0 * (1.0 + coefficient) * delta {
                 return Err(certificate::Defect::OutsideCone { contact: i, slack });
             }
         }

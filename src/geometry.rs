@@ -347,7 +347,7 @@ impl Mesh {
             .iter()
             .map(|t| at(t[0]).dot(&at(t[1]).cross(&at(t[2]))) / 6.0)
             .sum();
-        if !(volume > 0.0) {
+        if volume.is_nan() || volume <= 0.0 {
             return Err(MeshError::InsideOut(volume));
         }
         let mut lo = [f64::INFINITY; 3];
@@ -394,7 +394,10 @@ impl Mesh {
     }
 }
 
-fn read_obj(file: &Path) -> Result<(Vec<[f64; 3]>, Vec<[usize; 3]>), MeshError> {
+/// Vertices and triangles as read, before merging and checks.
+type Triangles = (Vec<[f64; 3]>, Vec<[usize; 3]>);
+
+fn read_obj(file: &Path) -> Result<Triangles, MeshError> {
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -418,7 +421,7 @@ fn read_obj(file: &Path) -> Result<(Vec<[f64; 3]>, Vec<[usize; 3]>), MeshError> 
     Ok((vertices, triangles))
 }
 
-fn read_stl(file: &Path) -> Result<(Vec<[f64; 3]>, Vec<[usize; 3]>), MeshError> {
+fn read_stl(file: &Path) -> Result<Triangles, MeshError> {
     let mut f = std::fs::File::open(file).map_err(|e| MeshError::Read(e.to_string()))?;
     let mesh = stl_io::read_stl(&mut f).map_err(|e| MeshError::Read(e.to_string()))?;
     let vertices = mesh

@@ -49,6 +49,10 @@ enum Command {
     /// Check grasp files against the [expect] tables written in them (for CI)
     #[command(after_help = CHECK_EXAMPLE)]
     Check(CheckArgs),
+    /// Write grasps out as plain grasp files: every contact explicit (those from grippers
+    /// and surface normals too), no shape or gripper needed to read them
+    #[command(after_help = CONTACTS_EXAMPLE)]
+    Contacts(ContactsArgs),
     /// Print a JSON Schema (draft 2020-12): of a grasp file, or of a report line
     Schema {
         #[arg(value_enum)]
@@ -82,6 +86,33 @@ Example:
 Exit status: 0 every file passed, 1 some expectation failed, 2 some file was bad or
 unreadable, a directory held no grasp files, or a usage error.
 A file without [expect] is expected to be force-closure.";
+
+const CONTACTS_EXAMPLE: &str = "\
+Example:
+  $ grasp contacts grasps/box-jaw.toml > box-jaw-contacts.toml
+  $ grasp contacts grasps/ -o derived/     # one file per grasp: derived/NAME.toml
+
+Analysing the written file gives the same verdicts and numbers as the original (the
+report's shape summary and the contacts' gripper fields aside).
+Exit status: 0 every grasp written, 2 some grasp could not be read or loaded or its
+file written (a line on stderr each), or a usage error.";
+
+#[derive(clap::Args)]
+struct ContactsArgs {
+    /// Grasp files and directories (searched recursively for *.toml and JSON Lines); `-`
+    /// reads one file from standard input
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<OsString>,
+    /// Write one file per grasp into DIR (created if missing; NAME.toml after the input,
+    /// NAME-LINE.toml for a JSON Lines record) instead of one grasp on stdout
+    #[arg(long, short = 'o', value_name = "DIR")]
+    output_dir: Option<std::path::PathBuf>,
+    /// How inputs are read
+    #[arg(long, value_enum, value_name = "FORMAT", default_value_t = InputName::Auto)]
+    input: InputName,
+    #[command(flatten)]
+    jobs: JobsArg,
+}
 
 #[derive(clap::Args)]
 struct CheckArgs {
@@ -275,6 +306,7 @@ fn main() -> ExitCode {
     let status = match cli.command {
         Command::Analyze(args) => analyze(args),
         Command::Check(args) => check(args),
+        Command::Contacts(args) => contacts(args),
         Command::Schema { which } => print(match which {
             SchemaName::Input => grasp::schema::INPUT.as_bytes(),
             SchemaName::Report => grasp::schema::REPORT.as_bytes(),
@@ -375,6 +407,47 @@ fn check(args: CheckArgs) -> io::Result<ExitStatus> {
     }
     out.flush()?;
     Ok(summary.exit_status())
+}
+
+fn contacts(args: ContactsArgs) -> io::Result<ExitStatus> {
+    if !stdin_once(&args.paths) {
+        return usage("`-` (standard input) can be given only once");
+    }
+    let entries = batch::collect(&args.paths);
+    let output = match &args.output_dir {
+        Some(dir) => {
+            if let Err(e) = std::fs::create_dir_all(dir) {
+                return usage(&format!("cannot create {}: {e}", dir.display()));
+            }
+            batch::ContactsOutput::Directory(dir)
+        }
+        // Several grasps on stdout would not be one grasp file.
+        None => match entries.as_slice() {
+            [batch::Entry::Input(source)]
+                if InputFormat::from(args.input).is_json_lines(source) =>
+            {
+                return usage(
+                    "JSON Lines holds several grasps: give --output-dir DIR to write one file each",
+                )
+            }
+            [_] => batch::ContactsOutput::Stdout,
+            _ => return usage("several grasps: give --output-dir DIR to write one file each"),
+        },
+    };
+    let pool = worker_pool(&args.jobs)?;
+    let stdout = io::stdout();
+    let mut out = io::BufWriter::new(stdout.lock());
+    let status = batch::contacts(
+        entries,
+        args.input.into(),
+        &Settings::default(),
+        output,
+        &pool,
+        &mut out,
+        &mut io::stderr(),
+    )?;
+    out.flush()?;
+    Ok(status)
 }
 
 fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {

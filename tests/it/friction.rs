@@ -426,7 +426,7 @@ fn uncertainty_and_its_expectations_are_validated() {
         (
             "[uncertainty]\nnormal = -0.1\n",
             "uncertainty.normal",
-            "≥ 0",
+            "must be from 0 to 1e3",
         ),
         (
             "[uncertainty]\nsamples = 0\n",

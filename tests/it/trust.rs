@@ -680,6 +680,23 @@ fn valid_grasps_that_once_ended_in_solver_errors_are_analysed() {
 }
 
 #[test]
+fn margins_inside_the_band_may_differ_in_sign_without_an_error() {
+    // A grasp on the boundary of closure (found by a property test): the intrinsic margin
+    // (≈ -1e-13) and theory's (≈ 1e-11) are both rounding noise around zero. Once a solver
+    // error; now a verdict inside the band, the same in µm as in m.
+    for name in ["band_sign_noise.toml", "band_sign_noise_micro.toml"] {
+        let rec = analyze_text(&data(name));
+        assert!(!rec.force_closure, "{name}");
+        assert_eq!(
+            rec.closure.reason.as_deref(),
+            Some("within-tolerance"),
+            "{name}"
+        );
+        assert!(rec.closure.margin.unwrap().abs() < 1e-7, "{name}");
+    }
+}
+
+#[test]
 fn magnitudes_that_would_overflow_are_refused_naming_the_key() {
     let box_text = example("box-soft-fingers.toml");
     for (text, key) in [
