@@ -10,7 +10,7 @@ use std::sync::Arc;
 use nalgebra::Vector3;
 use parry3d_f64::math::Vector as PVector;
 use parry3d_f64::query::{PointQuery, Ray, RayCast};
-use parry3d_f64::shape::{Ball, Cuboid, Cylinder, TriMesh, TriMeshFlags};
+use parry3d_f64::shape::{Ball, Cuboid, TriMesh, TriMeshFlags};
 
 /// Hits within this fraction of the shape's size of two or more faces are at an edge or a
 /// vertex, where the edge rule picks the face.
@@ -20,6 +20,8 @@ pub const EDGE_TOLERANCE: f64 = 1e-9;
 pub const SURFACE_TOLERANCE: f64 = 1e-6;
 /// Largest mesh accepted, in triangles.
 pub const MAX_TRIANGLES: usize = 10_000_000;
+/// Largest vertex coordinate accepted: beyond it, areas and volumes overflow.
+pub const MAX_COORDINATE: f64 = 1e100;
 /// Largest mesh file accepted, in bytes.
 pub const MAX_MESH_BYTES: u64 = 1 << 30;
 
@@ -64,6 +66,10 @@ pub enum MeshError {
     TooLarge(usize),
     #[error("has a vertex that is not a finite number (vertex {0})")]
     NotFinite(usize),
+    #[error(
+        "has a vertex too large to work with (vertex {0}: a coordinate beyond ±{MAX_COORDINATE:e})"
+    )]
+    TooLargeVertex(usize),
     #[error("is not a closed surface: the edge between vertices {0} and {1} belongs to {2} triangle(s), where a closed surface has 2")]
     Open(usize, usize, usize),
     #[error("is not consistently oriented: the edge between vertices {0} and {1} runs the same way in both its triangles")]
@@ -90,16 +96,6 @@ fn pv(v: &Vector3<f64>) -> PVector {
 
 fn nv(v: PVector) -> Vector3<f64> {
     Vector3::new(v.x, v.y, v.z)
-}
-
-/// parry's cylinder stands along y; the object's along z. This turns object coordinates
-/// into parry's (a proper rotation: z → y, y → −z).
-fn to_cylinder(v: &Vector3<f64>) -> PVector {
-    PVector::new(v.x, v.z, -v.y)
-}
-
-fn from_cylinder(v: PVector) -> Vector3<f64> {
-    Vector3::new(v.x, -v.z, v.y)
 }
 
 /// One face of a shape at a point: its outward unit normal.
@@ -160,10 +156,10 @@ impl Shape {
                 let b = Ball::new(*radius);
                 hit_at(b.cast_local_ray(&Ray::new(pv(origin), pv(dir)), max, false)?)
             }
+            // parry casts rays on cylinders by GJK, to about 1e-9 of their size; the closed
+            // form is exact to rounding.
             Shape::Cylinder { radius, length } => {
-                let c = Cylinder::new(length / 2.0, *radius);
-                let ray = Ray::new(to_cylinder(origin), to_cylinder(dir));
-                hit_at(c.cast_local_ray(&ray, max, false)?)
+                hit_at(cylinder_ray(*radius, length / 2.0, origin, dir, max)?)
             }
             Shape::Mesh(m) => {
                 let ray = Ray::new(pv(origin), pv(dir));
@@ -198,10 +194,7 @@ impl Shape {
             Shape::Sphere { radius } => {
                 nv(Ball::new(*radius).project_local_point(pv(p), false).point)
             }
-            Shape::Cylinder { radius, length } => {
-                let c = Cylinder::new(length / 2.0, *radius);
-                from_cylinder(c.project_local_point(to_cylinder(p), false).point)
-            }
+            Shape::Cylinder { radius, length } => cylinder_nearest(*radius, length / 2.0, p),
             Shape::Mesh(m) => nv(m.trimesh.project_local_point(pv(p), false).point),
         };
         let distance = (point - p).norm();
@@ -249,6 +242,60 @@ impl Shape {
     }
 }
 
+/// The first t in [0, max] where o + t·d meets the cylinder |xy| ≤ r, |z| ≤ h: the side's
+/// entering root (the quadratic in its cancellation-free form) or a cap.
+fn cylinder_ray(r: f64, h: f64, o: &Vector3<f64>, d: &Vector3<f64>, max: f64) -> Option<f64> {
+    let mut best: Option<f64> = None;
+    let mut take = |t: f64| {
+        if (0.0..=max).contains(&t) && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    let (a, b, c) = (
+        d.x * d.x + d.y * d.y,
+        o.x * d.x + o.y * d.y,
+        o.x * o.x + o.y * o.y - r * r,
+    );
+    let disc = b * b - a * c;
+    if a > 0.0 && disc >= 0.0 {
+        let q = -(b + b.signum() * disc.sqrt());
+        let (t1, t2) = (q / a, c / q);
+        let t = if t1.is_nan() { t2 } else { t1.min(t2) };
+        if (o.z + t * d.z).abs() <= h {
+            take(t);
+        }
+    }
+    if d.z != 0.0 {
+        for z in [-h, h] {
+            let t = (z - o.z) / d.z;
+            let (x, y) = (o.x + t * d.x, o.y + t * d.y);
+            if x * x + y * y <= r * r {
+                take(t);
+            }
+        }
+    }
+    best
+}
+
+/// The point of the surface of the cylinder |xy| ≤ r, |z| ≤ h nearest p (inside or out):
+/// the nearer of the side's and the caps' nearest points.
+fn cylinder_nearest(r: f64, h: f64, p: &Vector3<f64>) -> Vector3<f64> {
+    let rho = p.xy().norm();
+    let (ux, uy) = if rho > 0.0 {
+        (p.x / rho, p.y / rho)
+    } else {
+        (1.0, 0.0)
+    };
+    let side = Vector3::new(r * ux, r * uy, p.z.clamp(-h, h));
+    let on_cap = rho.min(r);
+    let cap = Vector3::new(on_cap * ux, on_cap * uy, h.copysign(p.z));
+    if (side - p).norm() <= (cap - p).norm() {
+        side
+    } else {
+        cap
+    }
+}
+
 impl Mesh {
     /// Read an OBJ or STL file (by extension), check it is a closed, consistently and
     /// outward-oriented surface, and index it. `path` is as the grasp file names it;
@@ -289,6 +336,12 @@ impl Mesh {
             .position(|v| !v.iter().all(|x| x.is_finite()))
         {
             return Err(MeshError::NotFinite(i));
+        }
+        if let Some(i) = vertices
+            .iter()
+            .position(|v| v.iter().any(|x| x.abs() > MAX_COORDINATE))
+        {
+            return Err(MeshError::TooLargeVertex(i));
         }
         // Merge vertices with the very same coordinates (files repeat them per face).
         let mut index: HashMap<[u64; 3], u32> = HashMap::new();

@@ -664,7 +664,10 @@ impl Ctx<'_> {
             .get("name")
             .map(|v| string(v, &t.key("name")))
             .transpose()?;
-        let label = name.clone().unwrap_or_else(|| t.path.clone());
+        let label = name
+            .as_ref()
+            .map(|n| format!("(\"{n}\"): "))
+            .unwrap_or_default();
         match t.get("type") {
             None => return Err(t.missing("type", "\"parallel-jaw\"")),
             Some(v) => {
@@ -727,7 +730,7 @@ impl Ctx<'_> {
                 InputError::at_key(
                     &t.path,
                     t.span.clone(),
-                    format!("(\"{label}\"): the jaw on the {} side {why}", jaw.sign()),
+                    format!("{label}the jaw on the {} side {why}", jaw.sign()),
                 )
             };
             if shape.contains(&start) {
@@ -747,7 +750,11 @@ impl Ctx<'_> {
             ])
             .map_err(|why| fail(&why.to_string()))?;
             out.push(Contact {
-                name: Some(format!("{label} {}", jaw.sign())),
+                name: Some(format!(
+                    "{} {}",
+                    name.as_deref().unwrap_or(&t.path),
+                    jaw.sign()
+                )),
                 model,
                 pose: IsometryMatrix3::from_parts(Translation3::from(hit.point), rotation),
                 max_normal_force,

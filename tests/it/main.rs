@@ -9,6 +9,7 @@ mod check;
 mod cli;
 mod conformance;
 mod friction;
+mod geometry;
 mod invariance;
 mod loads;
 mod quality;

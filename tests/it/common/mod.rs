@@ -17,6 +17,8 @@ pub struct Rec {
     pub space: String,
     pub wrench_dim: usize,
     pub characteristic_length: f64,
+    /// Only for grasps with `object.shape`.
+    pub shape: Option<serde_json::Value>,
     pub contacts: Vec<ContactRec>,
     pub grasp_map: Vec<Vec<f64>>,
     pub rank: usize,
@@ -42,6 +44,10 @@ pub struct ContactRec {
     pub gamma: Option<f64>,
     pub max_normal_force: Option<f64>,
     pub columns: Vec<usize>,
+    /// Only for contacts derived from the shape.
+    pub gripper: Option<serde_json::Value>,
+    pub jaw: Option<String>,
+    pub normal_from: Option<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -200,6 +206,13 @@ impl XorShift {
         *x ^= *x >> 7;
         *x ^= *x << 17;
         (*x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    /// A standard normal sample (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = (self.uniform() + 1.0) / 2.0;
+        let v = (self.uniform() + 1.0) / 2.0;
+        (-2.0 * (1.0 - u).ln()).sqrt() * (std::f64::consts::TAU * v).cos()
     }
 }
 
