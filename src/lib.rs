@@ -18,6 +18,7 @@ pub mod certificate;
 pub mod check;
 pub mod closure;
 pub mod contact;
+pub mod draw;
 pub mod error;
 pub mod frames;
 pub mod friction;

@@ -49,6 +49,10 @@ enum Command {
     /// Check grasp files against the [expect] tables written in them (for CI)
     #[command(after_help = CHECK_EXAMPLE)]
     Check(CheckArgs),
+    /// Draw grasp files: contacts, friction cones and the certificate (SVG on stdout, or
+    /// SVG/PNG files with -o)
+    #[command(after_help = DRAW_EXAMPLE)]
+    Draw(DrawArgs),
     /// Print a JSON Schema (draft 2020-12): of a grasp file, or of a report line
     Schema {
         #[arg(value_enum)]
@@ -82,6 +86,57 @@ Example:
 Exit status: 0 every file passed, 1 some expectation failed, 2 some file was bad or
 unreadable, a directory held no grasp files, or a usage error.
 A file without [expect] is expected to be force-closure.";
+
+const DRAW_EXAMPLE: &str = "\
+Example:
+  $ grasp draw grasps/three-finger.toml > three-finger.svg
+  $ grasp draw --view iso -o tray.png grasps/tray.toml
+  $ grasp draw -o pictures/ grasps/*.toml        # pictures/box-soft-fingers.svg, ...
+
+Exit status: 0 every file drawn, 2 some file could not be read or analysed (its error
+line is on stderr, and it gets no picture) or a usage error.
+How to read a picture: README.md, \"grasp draw\".";
+
+#[derive(clap::Args)]
+struct DrawArgs {
+    /// Grasp files (TOML); `-` reads one file from standard input
+    #[arg(required = true, value_name = "FILE")]
+    files: Vec<OsString>,
+    /// Write to a file (.svg or .png, one input) or a directory (one picture per input,
+    /// named after it: grasps/tray.toml → DIR/tray.svg) instead of SVG on stdout
+    #[arg(short = 'o', long = "output", value_name = "OUT")]
+    output: Option<std::path::PathBuf>,
+    /// Pictures in a directory as svg or png (default: svg; a file's own extension decides)
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    format: Option<PictureFormat>,
+    /// Which view of a spatial grasp: all is a 2×2 sheet (top, iso / front, side); planar
+    /// grasps always get their one view
+    #[arg(long, value_enum, default_value_t = ViewName::All)]
+    view: ViewName,
+    /// Compute ε_L1 and show it in the title
+    #[arg(long)]
+    quality: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PictureFormat {
+    Svg,
+    Png,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ViewName {
+    /// Isometric, from (1, -1, 1)
+    Iso,
+    /// From -y: x right, z up
+    Front,
+    /// From +z: x right, y up
+    Top,
+    /// From +x: y right, z up
+    Side,
+    /// All four on one sheet
+    All,
+}
 
 #[derive(clap::Args)]
 struct CheckArgs {
@@ -275,6 +330,7 @@ fn main() -> ExitCode {
     let status = match cli.command {
         Command::Analyze(args) => analyze(args),
         Command::Check(args) => check(args),
+        Command::Draw(args) => draw(args),
         Command::Schema { which } => print(match which {
             SchemaName::Input => grasp::schema::INPUT.as_bytes(),
             SchemaName::Report => grasp::schema::REPORT.as_bytes(),
@@ -394,6 +450,49 @@ fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {
         args.input.into(),
         &options,
         args.pretty,
+        &pool,
+        &mut out,
+        &mut io::stderr(),
+    )?;
+    out.flush()?;
+    Ok(status)
+}
+
+fn draw(args: DrawArgs) -> io::Result<ExitStatus> {
+    use grasp::draw::{self, DrawOptions, Format, Target, ViewChoice};
+    if !stdin_once(&args.files) {
+        return usage("`-` (standard input) can be given only once");
+    }
+    let format = args.format.map(|f| match f {
+        PictureFormat::Svg => Format::Svg,
+        PictureFormat::Png => Format::Png,
+    });
+    let target = match Target::new(args.output.as_deref(), format, args.files.len()) {
+        Ok(t) => t,
+        Err(message) => return usage(&message),
+    };
+    let options = DrawOptions {
+        view: match args.view {
+            ViewName::Iso => ViewChoice::Iso,
+            ViewName::Front => ViewChoice::Front,
+            ViewName::Top => ViewChoice::Top,
+            ViewName::Side => ViewChoice::Side,
+            ViewName::All => ViewChoice::All,
+        },
+        quality: args.quality,
+    };
+    let sources: Vec<batch::Source> = args
+        .files
+        .iter()
+        .map(|f| batch::Source::from_arg(f))
+        .collect();
+    let pool = worker_pool(&JobsArg { jobs: None })?;
+    let stdout = io::stdout();
+    let mut out = io::BufWriter::new(stdout.lock());
+    let status = draw::run(
+        &sources,
+        &options,
+        &target,
         &pool,
         &mut out,
         &mut io::stderr(),
