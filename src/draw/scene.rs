@@ -87,20 +87,17 @@ fn group(attrs: impl Into<String>, children: Vec<Node>) -> Node {
     }
 }
 
-/// The picture's force scale `h` (a length): a third of the grasp's radius, the half
-/// diagonal of the box around the contacts, the object origin and the loads' points (L
-/// when they all coincide).
+/// The picture's force scale `h` (a length): a third of the contacts' radius (the half
+/// diagonal of the box around them) or of a tenth of the whole picture's (the box around
+/// the contacts, the object origin and the loads' points), whichever is larger; a third of
+/// L when both are 0. So arrows fit the contacts' spacing, and stay visible when the origin
+/// is far from them.
 pub fn force_scale(grasp: &Grasp) -> f64 {
-    let points = key_points(grasp);
-    let mut lo = points[0];
-    let mut hi = points[0];
-    for p in &points {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let d = hi - lo;
-    // hypot, so that far-flung but valid positions do not overflow.
-    let radius = 0.5 * d.x.hypot(d.y).hypot(d.z);
+    let contacts: Vec<V3> = grasp.contacts.iter().map(Contact::position).collect();
+    let mut all = contacts.clone();
+    all.push(V3::zeros());
+    all.extend(grasp.loads.iter().filter_map(|l| l.point));
+    let radius = half_diagonal(&contacts).max(0.1 * half_diagonal(&all));
     let radius = if radius > 0.0 && radius.is_finite() {
         radius
     } else {
@@ -109,11 +106,22 @@ pub fn force_scale(grasp: &Grasp) -> f64 {
     radius / 3.0
 }
 
-fn key_points(grasp: &Grasp) -> Vec<V3> {
-    let mut points = vec![V3::zeros()];
-    points.extend(grasp.contacts.iter().map(Contact::position));
-    points.extend(grasp.loads.iter().filter_map(|l| l.point));
-    points
+/// Half the diagonal of the box around `points` (hypot, so that far-flung but valid
+/// positions do not overflow).
+fn half_diagonal(points: &[V3]) -> f64 {
+    let Some(first) = points.first() else {
+        return 0.0;
+    };
+    let (lo, hi) = points
+        .iter()
+        .fold((*first, *first), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+    let d = hi - lo;
+    0.5 * d.x.hypot(d.y).hypot(d.z)
+}
+
+/// |v| without overflow (loads may be as large as 1e250).
+fn len(v: &V3) -> f64 {
+    crate::vector::norm(v.as_slice())
 }
 
 /// A wrench of this space as (force, torque) 3-vectors.
@@ -301,15 +309,21 @@ impl Scene<'_> {
         look: &'static str,
     ) -> Vec<Node> {
         let at = V3::zeros();
-        let (force, torque) = split(self.grasp.space, w);
+        // Only directions matter here: scale first, so that no norm overflows.
+        let top = w.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        if top == 0.0 || !top.is_finite() {
+            return Vec::new();
+        }
+        let w: Vec<f64> = w.iter().map(|x| x / top).collect();
+        let (force, torque) = split(self.grasp.space, &w);
         let torque_l = torque * self.analysis.map.length;
-        let size = force.norm().hypot(torque_l.norm());
+        let size = len(&force).hypot(len(&torque_l));
         let mut nodes = Vec::new();
         if size == 0.0 || !size.is_finite() {
             return nodes;
         }
-        if force.norm() > NEGLIGIBLE * size {
-            let d = force.normalize();
+        if len(&force) > NEGLIGIBLE * size {
+            let d = force / len(&force);
             nodes.push(shape(
                 class,
                 look,
@@ -320,12 +334,12 @@ impl Scene<'_> {
                 },
             ));
         }
-        if torque_l.norm() > NEGLIGIBLE * size {
+        if len(&torque_l) > NEGLIGIBLE * size {
             nodes.push(shape(
                 class,
                 look,
                 Geom::Curve {
-                    points: torque_arc(view, &at, &torque.normalize(), 0.4 * self.h),
+                    points: torque_arc(view, &at, &(torque / len(&torque)), 0.4 * self.h),
                 },
             ));
         }
@@ -338,7 +352,7 @@ impl Scene<'_> {
             .grasp
             .loads
             .iter()
-            .map(|l| split(space, &l.wrench).0.norm())
+            .map(|l| len(&split(space, &l.wrench).0))
             .fold(0.0_f64, f64::max);
         let mut children = Vec::new();
         for (j, load) in self.grasp.loads.iter().enumerate() {
@@ -347,13 +361,13 @@ impl Scene<'_> {
             match load.point {
                 // A weight: its force at the centre of mass (its torque is where it acts).
                 Some(x) => {
-                    if force.norm() > 0.0 && largest > 0.0 {
+                    if len(&force) > 0.0 && largest > 0.0 {
                         glyphs.push(shape(
                             "load",
                             style::LOAD,
                             Geom::Arrow {
                                 base: view.project(&x),
-                                tip: view.project(&(x + force * (self.h / largest))),
+                                tip: view.project(&(x + (force / largest) * self.h)),
                                 depth: view.depth(&force),
                             },
                         ));
@@ -362,7 +376,7 @@ impl Scene<'_> {
                 // A wrench at the origin: its force to scale, its torque as an arc.
                 None => {
                     let length = if largest > 0.0 {
-                        self.h * force.norm() / largest
+                        self.h * (len(&force) / largest)
                     } else {
                         0.0
                     };

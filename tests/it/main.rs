@@ -8,6 +8,7 @@ mod bad_input;
 mod check;
 mod cli;
 mod conformance;
+mod draw;
 mod friction;
 mod invariance;
 mod loads;
