@@ -631,3 +631,40 @@ fn random_grasps_at_any_scale_are_drawn_by_the_contract() {
     }
     assert_eq!(drawn, 36);
 }
+
+#[test]
+fn names_are_escaped_and_write_errors_are_reported() {
+    let t = tempfile::tempdir().unwrap();
+    let path = t.path().join("odd.toml");
+    let text = std::fs::read_to_string("grasps/tray.toml")
+        .unwrap()
+        .replacen(
+            "name = \"tray on three supports\"",
+            "name = \"<tray> & \\\"cup\\\" \\u0007\"",
+            1,
+        );
+    std::fs::write(&path, text).unwrap();
+    let svg = draw_stdout(&[path.to_str().unwrap()]);
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let title = doc
+        .descendants()
+        .find(|n| has_class(n, "title"))
+        .unwrap()
+        .text()
+        .unwrap()
+        .to_string();
+    assert!(title.starts_with("<tray> & \"cup\" \\u0007 · "), "{title}");
+
+    let full = std::fs::File::create("/dev/full").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_grasp"))
+        .args(["draw", "grasps/tray.toml"])
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        stderr.starts_with("error: cannot write output: "),
+        "{stderr}"
+    );
+}
