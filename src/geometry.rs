@@ -183,6 +183,39 @@ impl Shape {
         })
     }
 
+    /// Points on the surface whose convex hull is the shape (box, mesh: its vertices) or
+    /// approximates it to 0.2% of its size (sphere, cylinder: 64-gon circles), for pictures.
+    pub fn outline_points(&self) -> Vec<Vector3<f64>> {
+        let circle = |r: f64, z: f64| {
+            (0..64).map(move |k| {
+                let a = k as f64 * std::f64::consts::TAU / 64.0;
+                Vector3::new(r * a.cos(), r * a.sin(), z)
+            })
+        };
+        match self {
+            Shape::Box { size } => (0..8)
+                .map(|k| {
+                    Vector3::from_fn(|i, _| {
+                        let sign = if k >> i & 1 == 1 { 1.0 } else { -1.0 };
+                        sign * size[i] / 2.0
+                    })
+                })
+                .collect(),
+            // Three great circles and a 64 × 32 lattice between them: a sphere's outline in
+            // any view lies within 0.2% of the hull of these.
+            Shape::Sphere { radius } => (0..32)
+                .flat_map(|j| {
+                    let polar = (j as f64 + 0.5) * std::f64::consts::PI / 32.0;
+                    circle(radius * polar.sin(), radius * polar.cos())
+                })
+                .collect(),
+            Shape::Cylinder { radius, length } => circle(*radius, -length / 2.0)
+                .chain(circle(*radius, length / 2.0))
+                .collect(),
+            Shape::Mesh(m) => m.trimesh.vertices().iter().map(|v| nv(*v)).collect(),
+        }
+    }
+
     /// The surface point nearest `p` and its distance; and the inward normal there, or
     /// `None` where faces with different normals meet (an edge or vertex).
     pub fn surface_at(&self, p: &Vector3<f64>) -> (Vector3<f64>, f64, Option<Vector3<f64>>) {

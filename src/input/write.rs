@@ -15,9 +15,22 @@ fn string(s: &str) -> String {
     toml::Value::String(s.to_string()).to_string()
 }
 
-/// A number in the shortest exponent form that reads back exactly (a TOML float).
+/// A number in the shortest form that reads back exactly, as a TOML float: plain decimals
+/// for ordinary magnitudes, an exponent for the very small and very large.
 fn num(x: f64) -> String {
-    format!("{x:e}")
+    if x == 0.0 {
+        return if x.is_sign_negative() { "-0.0" } else { "0.0" }.into();
+    }
+    if (1e-5..1e16).contains(&x.abs()) {
+        let s = format!("{x}");
+        if s.contains('.') {
+            s
+        } else {
+            s + ".0"
+        }
+    } else {
+        format!("{x:e}")
+    }
 }
 
 fn list(v: &[f64]) -> String {
@@ -126,4 +139,35 @@ pub fn plain(grasp: &Grasp, source: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn numbers_read_back_bit_for_bit_as_toml_floats() {
+        let values = [
+            0.0,
+            -0.0,
+            0.1,
+            -2.5,
+            1e-5,
+            9.99e-6,
+            5e-324,
+            1e-300,
+            1e300,
+            f64::MAX,
+            123456789.125,
+            9.999999999999998e15,
+            1e16,
+            1.0 / 3.0,
+        ];
+        for x in values {
+            let text = format!("x = {}", super::num(x));
+            let v: toml::Table = text.parse().unwrap_or_else(|e| panic!("{text}: {e}"));
+            let y = v["x"]
+                .as_float()
+                .unwrap_or_else(|| panic!("{text}: not a float"));
+            assert_eq!(x.to_bits(), y.to_bits(), "{text}");
+        }
+    }
 }

@@ -91,10 +91,42 @@ fn same_verdict(a: &Rec, b: &Rec) {
 }
 
 fn same_margin(a: &Rec, b: &Rec) {
+    same_margin_to(a, b, 0.0);
+}
+
+/// Margins equal to 1e-6, plus `slack`.
+fn same_margin_to(a: &Rec, b: &Rec, slack: f64) {
     match (a.closure.margin, b.closure.margin) {
-        (Some(x), Some(y)) => assert!((x - y).abs() < 1e-6 * (1.0 + x.abs()), "margin {x} vs {y}"),
+        (Some(x), Some(y)) => assert!(
+            (x - y).abs() < 1e-6 * (1.0 + x.abs()) + slack,
+            "margin {x} vs {y} (slack {slack})"
+        ),
         (None, None) => {}
         (x, y) => panic!("margin {x:?} vs {y:?}"),
+    }
+}
+
+/// How far the margin moves when the positions move by the rounding that writing them
+/// `far` from the origin does (a few ulps of `far`): some grasps' margins are that
+/// sensitive to their geometry (a margin of -612 moves by 4e-3 when a contact moves by
+/// 1e-8), which no tool can undo. Four times the change from one such nudge.
+fn rounding_slack(cs: &[C], header: &str, far: f64, a: &Rec) -> f64 {
+    let delta = 4.0 * far * f64::EPSILON;
+    let nudged: Vec<C> = cs
+        .iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let s = if i % 2 == 0 { delta } else { -delta };
+            C {
+                p: [x.p[0] + s, x.p[1] - s, x.p[2]],
+                ..x.clone()
+            }
+        })
+        .collect();
+    let n = analyze_text(&toml(&nudged, header, false));
+    match (a.closure.margin, n.closure.margin) {
+        (Some(x), Some(y)) => 4.0 * (x - y).abs(),
+        _ => 0.0,
     }
 }
 
@@ -260,14 +292,15 @@ proptest! {
         let b = analyze_text(&toml(&shifted, header, false));
         check_certificate(&b);
         same_verdict(&a, &b);
-        same_margin(&a, &b);
+        let slack = rounding_slack(&cs, header, far, &a);
+        same_margin_to(&a, &b, slack);
         same_singular_values_to(&a, &b, far_tolerance(far));
         // Without a fixed L only the soft fingers' torsion term moves with the origin.
         if cs.iter().all(|x| x.kind < 2) {
             let c = analyze_text(&toml(&shifted, "", false));
             check_certificate(&c);
             same_verdict(&a, &c);
-            same_margin(&a, &c);
+            same_margin_to(&a, &c, slack);
         }
     }
 
@@ -284,7 +317,7 @@ proptest! {
         let b = analyze_text(&toml(&shifted, "space = \"planar\"\n", false));
         check_certificate(&b);
         same_verdict(&a, &b);
-        same_margin(&a, &b);
+        same_margin_to(&a, &b, rounding_slack(&cs, "space = \"planar\"\n", far, &a));
         same_singular_values_to(&a, &b, far_tolerance(far));
     }
 }

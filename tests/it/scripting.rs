@@ -54,6 +54,11 @@ fn the_whole_corpus_as_one_stream_gives_the_files_verdicts() {
     for (i, f) in files.iter().enumerate() {
         let mut v = as_json(f);
         v["id"] = serde_json::json!(i);
+        // On stdin a mesh path is relative to the working directory: make it absolute.
+        if let Some(mesh) = v["object"]["shape"]["mesh"].as_str() {
+            let file = f.parent().unwrap().join(mesh);
+            v["object"]["shape"]["mesh"] = serde_json::json!(file.display().to_string());
+        }
         stream += &format!("{v}\n");
     }
     let from_stream = lines(&run(&["analyze", "--input", "jsonl", "-"], &stream).stdout);
