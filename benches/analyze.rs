@@ -182,9 +182,90 @@ fn headroom_and_odds(c: &mut Criterion) {
     g.finish();
 }
 
+/// A vase (a wavy surface of revolution about z, 250 sides × 200 rings: 100,000 triangles)
+/// as OBJ, and a grasp file with 100 parallel jaws closing on it at heights and angles
+/// spread over it.
+fn vase(dir: &std::path::Path) -> std::path::PathBuf {
+    let (sides, rings) = (250, 201);
+    let mut obj = String::from("v 0 0 -0.1\n");
+    for j in 0..rings {
+        let z = -0.1 + 0.2 * j as f64 / (rings - 1) as f64;
+        let r = 0.04 + 0.01 * (30.0 * z).sin();
+        for k in 0..sides {
+            let a = k as f64 * std::f64::consts::TAU / sides as f64;
+            obj += &format!("v {} {} {z}\n", r * a.cos(), r * a.sin());
+        }
+    }
+    obj += "v 0 0 0.1\n";
+    let ring = |j: usize, k: usize| 2 + j * sides + k % sides;
+    let top = 2 + rings * sides;
+    let mut triangles = 0;
+    for k in 0..sides {
+        obj += &format!("f 1 {} {}\n", ring(0, k + 1), ring(0, k));
+        for j in 0..rings - 1 {
+            obj += &format!(
+                "f {} {} {}\n",
+                ring(j, k),
+                ring(j, k + 1),
+                ring(j + 1, k + 1)
+            );
+            obj += &format!(
+                "f {} {} {}\n",
+                ring(j, k),
+                ring(j + 1, k + 1),
+                ring(j + 1, k)
+            );
+        }
+        obj += &format!(
+            "f {top} {} {}\n",
+            ring(rings - 1, k),
+            ring(rings - 1, k + 1)
+        );
+        triangles += 2 * rings;
+    }
+    assert_eq!(triangles, 100_500);
+    std::fs::write(dir.join("vase.obj"), obj).unwrap();
+    let mut grasp = String::from("[object]\nshape = { mesh = \"vase.obj\" }\n");
+    for i in 0..100 {
+        let z = -0.09 + 0.18 * i as f64 / 99.0;
+        let (sn, cs) = (0.7 * i as f64).sin_cos();
+        grasp += &format!(
+            "[[gripper]]\ntype = \"parallel-jaw\"\ncenter = [0.0, 0.0, {z}]\naxis = [{cs}, {sn}, 0.1]\n\
+             width = 0.2\ncontact = \"soft-finger\"\nmu = 0.5\npad_radius = 0.005\n"
+        );
+    }
+    let file = dir.join("vase.toml");
+    std::fs::write(&file, grasp).unwrap();
+    file
+}
+
+fn geometry(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let file = vase(dir.path());
+    let options = Options::default();
+    let run = |analyse: bool| {
+        let bytes = std::fs::read(&file).unwrap();
+        let g = grasp::load_at(&bytes, &options.settings, file.parent()).unwrap();
+        if analyse {
+            let a = grasp::analyze(&g, &options).unwrap();
+            assert!(a.closure.force_closure());
+            serde_json::to_string(&grasp::report::Report::new("vase.toml", &g, &a)).unwrap()
+        } else {
+            String::new()
+        }
+    };
+    let mut g = c.benchmark_group("geometry");
+    g.sample_size(10);
+    // Read the file and the mesh, check and index it, close 100 jaws: the contacts.
+    g.bench_function("mesh_100k_load_100_grippers", |b| b.iter(|| run(false)));
+    // All that, the analysis of the 200 contacts and the JSON: `grasp analyze` on the file.
+    g.bench_function("mesh_100k_100_grippers_whole", |b| b.iter(|| run(true)));
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = whole, parts, loads, quality, headroom_and_odds
+    targets = whole, parts, loads, quality, headroom_and_odds, geometry
 }
 criterion_main!(benches);

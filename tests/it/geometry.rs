@@ -936,3 +936,52 @@ fn written_contacts_analyse_to_the_same_report() {
     assert!(target.path().join("b.toml").exists());
     assert!(!target.path().join("a.toml").exists());
 }
+
+#[test]
+fn contacts_from_shapes_scale_with_the_unit() {
+    // The box jaw and an L-prism mesh jaw in units from 1e-9 to 1e9: contacts scale, normals,
+    // verdicts and margins do not change.
+    let dir = tempfile::tempdir().unwrap();
+    let (v, t) = l_prism();
+    let box_jaw = |u: f64| {
+        format!(
+            "[object]\nshape = {{ box = [{:e}, {:e}, {:e}] }}\n{}",
+            0.1 * u,
+            0.06 * u,
+            0.04 * u,
+            gripper([0.0, 0.01 * u, 0.005 * u], [1.0, 0.2, 0.1], 0.3 * u)
+                .replace("gamma = 0.001", &format!("pad_radius = {:e}", 0.01 * u))
+        )
+    };
+    let base = analyze_text(&box_jaw(1.0));
+    let prism = |u: f64| {
+        let name = format!("l{u:e}.obj");
+        let scaled: Vec<[f64; 3]> = v.iter().map(|p| p.map(|x| x * u)).collect();
+        std::fs::write(dir.path().join(&name), obj_text(&scaled, &t)).unwrap();
+        mesh_grasp(
+            dir.path(),
+            &name,
+            "",
+            &(gripper([1.0 * u, 1.5 * u, 0.1 * u], [1.0, 0.1, 0.0], 4.0 * u)
+                + &gripper([0.5 * u, 0.5 * u, 0.0], [0.0, 0.0, 1.0], 2.0 * u))
+                .replace("gamma = 0.001", &format!("gamma = {:e}", 0.001 * u)),
+        )
+    };
+    let base_prism = prism(1.0);
+    for u in [1e-9, 1e-3, 1e3, 1e9] {
+        for (a, b) in [(&base, analyze_text(&box_jaw(u))), (&base_prism, prism(u))] {
+            assert_eq!(
+                (a.rank, a.force_closure),
+                (b.rank, b.force_closure),
+                "unit {u}"
+            );
+            let (x, y) = (a.closure.margin.unwrap(), b.closure.margin.unwrap());
+            assert!(rel_close(x, y, 1e-6), "unit {u}: {x} vs {y}");
+            for (p, q) in a.contacts.iter().zip(&b.contacts) {
+                let scaled: Vec<f64> = p.position.iter().map(|x| x * u).collect();
+                assert!(dist(&scaled, &q.position) < 1e-9 * u, "unit {u}");
+                assert!(dist(&normal_of(p), &normal_of(q)) < 1e-9, "unit {u}");
+            }
+        }
+    }
+}
