@@ -413,20 +413,7 @@ impl Ctx<'_> {
                 ));
             }
         };
-        let world = match t.get("frame") {
-            None => false,
-            Some(v) => match string(v, &t.key("frame"))?.as_str() {
-                "object" => false,
-                "world" => true,
-                other => {
-                    return Err(InputError::at_key(
-                        &t.key("frame"),
-                        v.span(),
-                        format!("must be \"object\" or \"world\", got \"{other}\""),
-                    ))
-                }
-            },
-        };
+        let world = in_world_frame(t)?;
         let mut pose = IsometryMatrix3::from_parts(Translation3::from(position), rotation);
         if world {
             // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc
@@ -698,20 +685,7 @@ impl Ctx<'_> {
                 InputError::at_key(&t.key("axis"), axis_v.span(), "must be a non-zero vector")
             })?;
         let width = positive(need("width", "the opening, a length")?, &t.key("width"))?;
-        let world = match t.get("frame") {
-            None => false,
-            Some(v) => match string(v, &t.key("frame"))?.as_str() {
-                "object" => false,
-                "world" => true,
-                other => {
-                    return Err(InputError::at_key(
-                        &t.key("frame"),
-                        v.span(),
-                        format!("must be \"object\" or \"world\", got \"{other}\""),
-                    ))
-                }
-            },
-        };
+        let world = in_world_frame(t)?;
         let (center, axis) = if world {
             let inv = object_pose.inverse();
             (
@@ -1431,6 +1405,22 @@ fn matrix(v: &Node, key: &str, n: usize) -> Result<Vec<Vec<f64>>> {
 
 fn to3(v: &[f64]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v.get(2).copied().unwrap_or(0.0))
+}
+
+/// A table's `frame`: false for "object" (the default), true for "world".
+fn in_world_frame(t: &Table) -> Result<bool> {
+    match t.get("frame") {
+        None => Ok(false),
+        Some(v) => match string(v, &t.key("frame"))?.as_str() {
+            "object" => Ok(false),
+            "world" => Ok(true),
+            other => Err(InputError::at_key(
+                &t.key("frame"),
+                v.span(),
+                format!("must be \"object\" or \"world\", got \"{other}\""),
+            )),
+        },
+    }
 }
 
 #[cfg(test)]
