@@ -82,10 +82,10 @@ enum SchemaName {
 const CHECK_EXAMPLE: &str = "\
 Example:
   $ grasp check grasps/
-  ok grasps/box-point-contacts.toml
-  ok grasps/box-soft-fingers.toml
+  ok grasps/bottle.toml
+  ok grasps/box-jaw.toml
   ...
-  7 passed, 0 failed
+  10 passed, 0 failed
 
 Exit status: 0 every file passed, 1 some expectation failed, 2 some file was bad or
 unreadable, a directory held no grasp files, or a usage error.
