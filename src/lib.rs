@@ -26,6 +26,7 @@ pub mod geometry;
 pub mod grasp_map;
 pub mod hull;
 pub mod input;
+pub mod ipm;
 pub mod loads;
 pub mod model;
 pub mod program;

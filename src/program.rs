@@ -32,7 +32,14 @@ impl Formulation {
     };
 }
 
-const fn stages() -> [(Formulation, Attempt); 16] {
+/// The dedicated solver's formulation: independent balance rows (its Schur complement needs
+/// them) and entries of size 1 however small μ is.
+pub const DEDICATED: Formulation = Formulation {
+    orthonormal: true,
+    conditioned: true,
+};
+
+const fn stages() -> [(Formulation, Attempt); 17] {
     let forms = [
         Formulation::PLAIN,
         Formulation {
@@ -48,18 +55,18 @@ const fn stages() -> [(Formulation, Attempt); 16] {
             conditioned: true,
         },
     ];
-    let mut out = [(Formulation::PLAIN, Attempt::Fast); 16];
+    let mut out = [(DEDICATED, Attempt::Dedicated); 17];
     let mut i = 0;
     while i < 16 {
-        out[i] = (forms[i / 4], Attempt::LADDER[i % 4]);
+        out[i + 1] = (forms[i / 4], Attempt::LADDER[i % 4]);
         i += 1;
     }
     out
 }
 
-/// Every (formulation, attempt) a program is tried with, in order: each formulation down
-/// the solver's ladder, the plain one first.
-pub const STAGES: [(Formulation, Attempt); 16] = stages();
+/// Every (formulation, attempt) a program is tried with, in order: the dedicated solver,
+/// then each formulation down clarabel's ladder, the plain one first.
+pub const STAGES: [(Formulation, Attempt); 17] = stages();
 
 /// Whether this is the last of [`STAGES`].
 pub fn is_last(stage: (Formulation, Attempt)) -> bool {

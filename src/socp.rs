@@ -55,6 +55,8 @@ pub struct Failure {
 /// How hard to try. [`Program::solve`] goes down the ladder until one gives an answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Attempt {
+    /// The dedicated solver ([`crate::ipm`]), for the margin and load programs only.
+    Dedicated,
     /// A cached solver, no equilibration or refinement.
     Fast,
     /// A fresh solver with equilibration, iterative refinement and more iterations.
@@ -87,6 +89,19 @@ impl Program {
             cols: vec![Vec::new(); n],
             ..Program::default()
         }
+    }
+
+    /// Its data: variables, cost, A's columns, b, and the cones in row order.
+    pub(crate) fn parts(
+        &self,
+    ) -> (
+        usize,
+        &[f64],
+        &[Vec<(usize, f64)>],
+        &[f64],
+        &[SupportedConeT<f64>],
+    ) {
+        (self.n, &self.q, &self.cols, &self.b, &self.cones)
     }
 
     pub fn set_cost(&mut self, j: usize, c: f64) {
@@ -223,6 +238,9 @@ impl Program {
             status: "refused the program's data".into(),
             iterations: 0,
         };
+        if attempt == Attempt::Dedicated {
+            return crate::ipm::solve(self, settings);
+        }
         if attempt != Attempt::Fast {
             let mut solver = self.setup(settings, attempt).ok_or_else(refused)?;
             return run(&mut solver);
@@ -301,7 +319,7 @@ fn run(solver: &mut DefaultSolver<f64>) -> Result<Solution, Failure> {
 
 fn solver_settings(s: &SolverSettings, attempt: Attempt) -> DefaultSettings<f64> {
     let (equilibrate, refine, iterations, tolerance) = match attempt {
-        Attempt::Fast => (false, false, s.max_iter, s.tolerance),
+        Attempt::Fast | Attempt::Dedicated => (false, false, s.max_iter, s.tolerance),
         Attempt::Careful => (true, true, s.fallback_max_iter, s.tolerance),
         Attempt::Refined => (false, true, s.fallback_max_iter, s.tolerance),
         Attempt::Relaxed => (true, true, s.fallback_max_iter, 10.0 * s.tolerance),

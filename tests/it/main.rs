@@ -15,5 +15,6 @@ mod invariance;
 mod loads;
 mod quality;
 mod scripting;
+mod solver;
 mod textbook;
 mod trust;

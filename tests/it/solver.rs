@@ -1,0 +1,188 @@
+//! The dedicated solver (`grasp::ipm`) against clarabel on a random corpus of every contact
+//! type and size, degenerate grasps included: the margins agree to 1e-8, and where they do
+//! not, clarabel at a much tighter tolerance says which one is right.
+
+use crate::common::*;
+use clarabel::solver::{DefaultSettingsBuilder, IPSolver, SolverStatus};
+use grasp::closure::margin_program;
+use grasp::grasp_map::{rank, GraspMap};
+use grasp::program::{Formulation, DEDICATED};
+use grasp::settings::SolverSettings;
+use grasp::socp::{Attempt, Status};
+use grasp::Settings;
+
+/// A corpus case: a file, and the ρ its torsion rows are weighted with.
+fn corpus() -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    let mut rng = XorShift::new(20261217);
+    let mixes: [&[usize]; 6] = [&[0], &[1], &[2], &[0, 1], &[1, 2], &[0, 1, 2]];
+    for (round, k) in [2, 3, 4, 5, 6, 7, 8, 12, 16, 32, 64]
+        .into_iter()
+        .enumerate()
+    {
+        for (m, kinds) in mixes.iter().enumerate() {
+            let mut cs = random_contacts(&mut rng, k, kinds);
+            // Tiny and large friction now and then.
+            if (round + m) % 5 == 0 {
+                cs.iter_mut().for_each(|c| c.mu *= 1e-3);
+            }
+            if (round + m) % 7 == 0 {
+                cs.iter_mut().for_each(|c| c.mu *= 8.0);
+            }
+            let rho = if m % 2 == 0 { 1.0 } else { 3.5 };
+            out.push((toml(&cs, "", false), rho));
+            // The same contacts in the plane (no soft fingers there).
+            let planar: Vec<C> = cs
+                .iter()
+                .cloned()
+                .map(|mut c| {
+                    c.kind = c.kind.min(1);
+                    c
+                })
+                .collect();
+            out.push((toml(&planar, "space = \"planar\"\n", false), 1.0));
+        }
+    }
+    // Degenerate: two opposite fingers (the margin is attained by a whole segment of
+    // internal forces), seven frictionless contacts (a unique internal force), a contact
+    // pair on one axis with torsion only.
+    let pinch = "[[contact]]\ntype = \"point-with-friction\"\nposition = [1, 0, 0]\nnormal = [-1, 0, 0]\nmu = 0.5\n\
+                 [[contact]]\ntype = \"point-with-friction\"\nposition = [-1, 0, 0]\nnormal = [1, 0, 0]\nmu = 0.5\n";
+    out.push((pinch.to_string(), 1.0));
+    out.push((
+        pinch
+            .replace("point-with-friction", "soft-finger")
+            .replace("mu = 0.5\n", "mu = 0.5\ngamma = 0.2\n"),
+        1.0,
+    ));
+    let mut seven = String::new();
+    let dirs = [
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+        [0.6, 0.6, 0.52],
+    ];
+    for (i, d) in dirs.iter().enumerate() {
+        let p = [
+            d[0] + 0.2 * (i as f64).sin(),
+            d[1] + 0.3 * (i as f64).cos(),
+            d[2],
+        ];
+        seven += &format!(
+            "[[contact]]\ntype = \"frictionless\"\nposition = {}\nnormal = {}\n",
+            fmt(&p),
+            fmt(&[-d[0], -d[1], -d[2]])
+        );
+    }
+    out.push((seven, 1.0));
+    out
+}
+
+/// clarabel at 1e-12 with equilibration and refinement: the tighter reference.
+fn reference(program: &grasp::socp::Program, m: usize) -> Option<f64> {
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(1000)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .build()
+        .unwrap();
+    let mut solver = program.setup_raw(settings)?;
+    solver.solve();
+    matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    )
+    .then(|| solver.solution.x[m])
+}
+
+#[test]
+fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
+    let settings = Settings::default();
+    let solver = SolverSettings::default();
+    let (mut solved, mut total, mut arbitrated) = (0, 0, 0);
+    let mut worst: f64 = 0.0;
+    let (mut worst_ref, mut worst_clarabel): (f64, f64) = (0.0, 0.0);
+    for (text, rho) in corpus() {
+        let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+        let map = GraspMap::new(&grasp).unwrap();
+        let r = rank(&map, &settings);
+        let m = map.columns();
+        // The no-internal-force test comes first in the pipeline; skip those grasps here.
+        let mut normals = vec![0.0; m];
+        for i in 0..map.models.len() {
+            normals[map.normal_column(i)] = 1.0;
+        }
+        if r.svd.row_space(&normals, r.rank).0 <= settings.internal_force_tolerance {
+            continue;
+        }
+        total += 1;
+        let (dedicated, _) = margin_program(&map, &r, rho, DEDICATED);
+        let ours = match dedicated.solve_with(&solver, Attempt::Dedicated) {
+            Ok(ours) => ours,
+            Err(f) => {
+                if std::env::var_os("GRASP_SOLVER_DEBUG").is_some() {
+                    let kinds: Vec<_> = map.models.iter().map(|c| c.kind().as_str()).collect();
+                    eprintln!("{total} {kinds:?}, ρ {rho}, rank {}: {f:?}", r.rank);
+                    std::fs::write(format!("/tmp/ipm_fail_{total}.toml"), &text).unwrap();
+                }
+                continue;
+            }
+        };
+        solved += 1;
+        assert_eq!(ours.status, Status::Solved);
+        let s_ours = ours.x[m];
+        let (plain, _) = margin_program(&map, &r, rho, Formulation::PLAIN);
+        let theirs = plain.solve(&solver).expect("clarabel solves the corpus");
+        let s_theirs = theirs.x[m];
+        let diff = (s_ours - s_theirs).abs();
+        let tight = reference(&plain, m).expect("the reference solves it");
+        worst_ref = worst_ref.max((s_ours - tight).abs());
+        worst_clarabel = worst_clarabel.max((s_theirs - tight).abs());
+        if diff > 1e-8 {
+            // Which is right?
+            arbitrated += 1;
+            assert!(
+                (s_ours - tight).abs() <= 1e-9 && (s_ours - tight).abs() < (s_theirs - tight).abs(),
+                "ours {s_ours:e}, clarabel {s_theirs:e}, reference {tight:e}\n{text}"
+            );
+        } else {
+            worst = worst.max(diff);
+        }
+    }
+    eprintln!(
+        "dedicated: {solved}/{total} solved, {arbitrated} arbitrated, worst agreement {worst:e}; \
+         off the 1e-12 reference: ours {worst_ref:e}, clarabel's {worst_clarabel:e}"
+    );
+    assert!(worst_ref <= 1e-9, "{worst_ref:e}");
+    // The fallback is for the odd program, not the rule.
+    assert!(solved * 100 >= total * 97, "{solved}/{total}");
+}
+
+/// Trace one file through the dedicated solver (GRASP_IPM_FILE=path, GRASP_IPM_TRACE=1).
+#[test]
+fn trace_one() {
+    let Some(path) = std::env::var_os("GRASP_IPM_FILE") else {
+        return;
+    };
+    let settings = Settings::default();
+    let text = std::fs::read_to_string(path).unwrap();
+    let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+    let map = GraspMap::new(&grasp).unwrap();
+    let r = rank(&map, &settings);
+    let rho: f64 = std::env::var("GRASP_IPM_RHO").map_or(1.0, |v| v.parse().unwrap());
+    let (dedicated, _) = margin_program(&map, &r, rho, DEDICATED);
+    let out = dedicated.solve_with(&SolverSettings::default(), Attempt::Dedicated);
+    eprintln!("{:?}", out.map(|s| s.x[map.columns()]));
+    let (plain, _) = margin_program(&map, &r, rho, Formulation::PLAIN);
+    eprintln!(
+        "clarabel {:?}",
+        plain
+            .solve(&SolverSettings::default())
+            .map(|s| s.x[map.columns()])
+    );
+}
