@@ -57,6 +57,20 @@ fn whole(c: &mut Criterion) {
         }
     }
     g.finish();
+    // The same files with clarabel alone (the dedicated solver off): before and after it,
+    // in the same run.
+    let mut clarabel = Options::default();
+    clarabel.settings.solver.dedicated = false;
+    let mut g = c.benchmark_group("analyze_clarabel_only");
+    for k in [4, 16, 64, 256, 1024] {
+        for kind in ["point-with-friction", "soft-finger"] {
+            let text = sphere_grasp(k, kind);
+            g.bench_with_input(BenchmarkId::new(kind, k), &text, |b, text| {
+                b.iter(|| line(black_box(text.as_bytes()), &clarabel))
+            });
+        }
+    }
+    g.finish();
 }
 
 fn parts(c: &mut Criterion) {
@@ -84,6 +98,18 @@ fn parts(c: &mut Criterion) {
         });
         g.bench_function(BenchmarkId::new("socp_solve_reused", k), |b| {
             b.iter(|| black_box(&prog).solve(&settings.solver))
+        });
+        // The same margin program on the dedicated solver (its formulation: orthonormal
+        // balance rows, conditioned entries), against clarabel's reused solve above.
+        let (dedicated, _) = margin_program(&map, &r, 1.0, grasp::program::DEDICATED);
+        assert!(dedicated
+            .solve_with(&settings.solver, Attempt::Dedicated)
+            .is_ok());
+        g.bench_function(BenchmarkId::new("margin_dedicated", k), |b| {
+            b.iter(|| black_box(&dedicated).solve_with(&settings.solver, Attempt::Dedicated))
+        });
+        g.bench_function(BenchmarkId::new("margin_clarabel_fast", k), |b| {
+            b.iter(|| black_box(&prog).solve_with(&settings.solver, Attempt::Fast))
         });
         g.bench_function(BenchmarkId::new("closure", k), |b| {
             b.iter(|| grasp::closure::closure(black_box(&map), &r, &settings))

@@ -15,8 +15,6 @@
 //! load, a structure it does not know) is a [`Failure`], and the caller falls back to
 //! clarabel; what it does solve is checked by the caller like any other solution.
 
-use nalgebra::{DMatrix, DVector};
-
 use crate::settings::SolverSettings;
 use crate::socp::{Failure, Program, Solution, Status};
 
@@ -57,9 +55,11 @@ struct Problem {
     /// Each group's variables (a contact's force entries) from slot 0, unused slots
     /// `usize::MAX`, and its cones.
     groups: Vec<[usize; BLOCK]>,
-    group_cones: Vec<Vec<usize>>,
-    /// G_g⁻¹ for a group with as many cone rows as entries (its rows in cone order).
-    inverse: Vec<Option<DMatrix<f64>>>,
+    /// Each group's block data.
+    data: Vec<GroupData>,
+    /// The reduced system's constant part: the shared variable's equality column, and the
+    /// square blocks' terms in it (A_g q_g), padded with the identity.
+    t_const: nalgebra::SMatrix<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>,
 }
 
 impl Problem {
@@ -198,21 +198,84 @@ impl Problem {
         for (k, &g) in cone_group.iter().enumerate() {
             group_cones[g].push(k);
         }
-        let inverse = group_cones
-            .iter()
-            .zip(&groups)
-            .map(|(cs, vars)| {
-                let nv = vars.iter().take_while(|&&j| j != NONE).count();
-                let rows: Vec<usize> = cs
-                    .iter()
-                    .flat_map(|&c| my_cones[c].start..my_cones[c].start + my_cones[c].dim)
-                    .collect();
-                if rows.len() != nv {
-                    return None;
+        if eq_rows.len() > MAX_EQ {
+            return None;
+        }
+        let mut data = Vec::with_capacity(groups.len());
+        for (cs, vars) in group_cones.iter().zip(&groups) {
+            let nv = vars.iter().take_while(|&&j| j != NONE).count();
+            let rows: Vec<usize> = cs
+                .iter()
+                .flat_map(|&c| my_cones[c].start..my_cones[c].start + my_cones[c].dim)
+                .collect();
+            if rows.len() > MAX_ROWS || rows.len() < nv {
+                return None;
+            }
+            let gm = nalgebra::SMatrix::<f64, MAX_ROWS, BLOCK>::from_fn(|i, v| {
+                if i < rows.len() && v < nv {
+                    g[rows[i]][v]
+                } else {
+                    0.0
                 }
-                DMatrix::from_fn(nv, nv, |i, v| g[rows[i]][v]).try_inverse()
-            })
-            .collect();
+            });
+            let g_shared = VR::from_fn(|i, _| rows.get(i).map_or(0.0, |&r| g[r][BLOCK]));
+            let am = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::from_fn(|v, e| {
+                if v < nv && e < eq_rows.len() {
+                    a[e * n + vars[v]]
+                } else {
+                    0.0
+                }
+            });
+            let inverse = (rows.len() == nv)
+                .then(|| {
+                    let mut sq = nalgebra::SMatrix::<f64, BLOCK, BLOCK>::identity();
+                    for i in 0..nv {
+                        for v in 0..nv {
+                            sq[(i, v)] = gm[(i, v)];
+                        }
+                    }
+                    sq.try_inverse()
+                })
+                .flatten();
+            let (pm, q) = match &inverse {
+                Some(inv) => (inv.transpose() * am, inv * g_shared.fixed_rows::<BLOCK>(0)),
+                None => (Default::default(), V4::zeros()),
+            };
+            let split = if inverse.is_some() {
+                None
+            } else {
+                split(&my_cones, cs, nv, &gm)
+            };
+            data.push(GroupData {
+                nv,
+                rows,
+                cones: cs.clone(),
+                g: gm,
+                g_shared,
+                a: am,
+                inverse,
+                p: pm,
+                q,
+                split,
+            });
+        }
+        let n_eq = eq_rows.len();
+        let mut t_const = nalgebra::SMatrix::<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>::zeros();
+        for e in 0..n_eq {
+            t_const[(e, n_eq)] = a[e * n + shared];
+            t_const[(n_eq, e)] = a[e * n + shared];
+        }
+        for i in n_eq + 1..=MAX_EQ {
+            t_const[(i, i)] = 1.0;
+        }
+        for d in data.iter().filter(|d| d.inverse.is_some()) {
+            // dσ's response: dz = 0, dx = −q_g dσ... enters A dx; and gᵀdz = q_gᵀA_gᵀ dy.
+            let aq = d.a.tr_mul(&d.q);
+            for e in 0..n_eq {
+                t_const[(e, n_eq)] -= aq[e];
+                t_const[(n_eq, e)] -= aq[e];
+            }
+        }
         let h = cone_rows.iter().map(|&r| b[r]).collect();
         let b_eq = eq_rows.iter().map(|&r| b[r]).collect();
         Some(Problem {
@@ -227,8 +290,8 @@ impl Problem {
             h,
             cones: my_cones,
             groups,
-            group_cones,
-            inverse,
+            data,
+            t_const,
         })
     }
 
@@ -449,183 +512,410 @@ fn max_step(cones: &[Cone], u: &[f64], du: &[f64], cap: f64) -> f64 {
     alpha
 }
 
+/// Equality rows the dedicated solver takes (p + 1 = 7 in space).
+const MAX_EQ: usize = 7;
+/// Cone rows one group may have (a soft finger's 5, a load's contact up to 7).
+const MAX_ROWS: usize = 8;
+/// A group's block of the Newton system: its entries, then its cone rows.
+const KDIM: usize = BLOCK + MAX_ROWS;
+
+type V4 = nalgebra::SVector<f64, BLOCK>;
+type VR = nalgebra::SVector<f64, MAX_ROWS>;
+type VK = nalgebra::SVector<f64, KDIM>;
+type VT = nalgebra::SVector<f64, { MAX_EQ + 1 }>;
+
+/// What a group's block needs that does not change between iterations.
+#[derive(Debug, Clone)]
+struct GroupData {
+    nv: usize,
+    /// Its cone rows (in cone order) and its cones.
+    rows: Vec<usize>,
+    cones: Vec<usize>,
+    /// G_g (its rows over its entries), and the shared variable's column of its rows.
+    g: nalgebra::SMatrix<f64, MAX_ROWS, BLOCK>,
+    g_shared: VR,
+    /// A over its entries, transposed (entry × equality row).
+    a: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+    /// G_g⁻¹ when G_g is square (padded with the identity), with P_g = G_g⁻ᵀ A_gᵀ and
+    /// q_g = G_g⁻¹ g_shared: then the block's share of the reduced system is −P_gᵀW²P_g,
+    /// and all else about it is constant.
+    inverse: Option<nalgebra::SMatrix<f64, BLOCK, BLOCK>>,
+    p: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+    q: V4,
+    /// Otherwise, where possible: a square part (rows that make G_g square, second-order
+    /// cones first) and extra non-negative rows (a soft finger's second torsion row, a
+    /// load's peak and limit rows), solved through a k × k Schur complement.
+    split: Option<Split>,
+}
+
+#[derive(Debug, Clone)]
+struct Split {
+    /// Indices into the group's rows: the square part (nv of them), then the extras (k).
+    square: [usize; BLOCK],
+    extra: [usize; BLOCK],
+    k: usize,
+    /// Ĝ⁻¹ of the square part (padded with the identity) and V = Ĝ⁻ᵀ G_eᵀ (nv × k).
+    inverse: nalgebra::SMatrix<f64, BLOCK, BLOCK>,
+    v: nalgebra::SMatrix<f64, BLOCK, BLOCK>,
+}
+
+/// A group's rows split into a square part and extra non-negative rows (see [`Split`]).
+fn split(
+    cones: &[Cone],
+    group_cones: &[usize],
+    nv: usize,
+    g: &nalgebra::SMatrix<f64, MAX_ROWS, BLOCK>,
+) -> Option<Split> {
+    let mut soc = Vec::new();
+    let mut nonneg = Vec::new();
+    let mut row = 0;
+    for &c in group_cones {
+        let cone = cones[c];
+        for i in row..row + cone.dim {
+            if cone.soc {
+                soc.push(i);
+            } else {
+                nonneg.push(i);
+            }
+        }
+        row += cone.dim;
+    }
+    if soc.len() > nv || row - nv > BLOCK || row <= nv {
+        return None;
+    }
+    let order: Vec<usize> = soc.into_iter().chain(nonneg).collect();
+    let mut square = [0; BLOCK];
+    let mut extra = [0; BLOCK];
+    square[..nv].copy_from_slice(&order[..nv]);
+    let k = row - nv;
+    extra[..k].copy_from_slice(&order[nv..]);
+    let mut sq = nalgebra::SMatrix::<f64, BLOCK, BLOCK>::identity();
+    for i in 0..nv {
+        for v in 0..nv {
+            sq[(i, v)] = g[(square[i], v)];
+        }
+    }
+    let inverse = sq.try_inverse()?;
+    // V = Ĝ⁻ᵀ G_eᵀ, column j for extra row j.
+    let mut ge = nalgebra::SMatrix::<f64, BLOCK, BLOCK>::zeros();
+    for j in 0..k {
+        for v in 0..nv {
+            ge[(v, j)] = g[(extra[j], v)];
+        }
+    }
+    let v = inverse.transpose() * ge;
+    Some(Split {
+        square,
+        extra,
+        k,
+        inverse,
+        v,
+    })
+}
+
+/// v ← W² v over a group's rows (in its cones' order).
+fn w2_group(cones: &[Cone], scaling: &Scaling, data: &GroupData, v: &mut [f64]) {
+    let mut offset = 0;
+    for &c in &data.cones {
+        let cone = cones[c];
+        let eta = scaling.eta[c];
+        let part = &mut v[offset..offset + cone.dim];
+        if cone.soc {
+            let w = &scaling.wbar[cone.start..cone.start + cone.dim];
+            soc_apply(eta, w, part, false);
+            soc_apply(eta, w, part, false);
+        } else {
+            part[0] *= eta * eta;
+        }
+        offset += cone.dim;
+    }
+}
+
 /// The Newton system's factorisation at one scaling.
 ///
 /// Each contact's block of the system, [0 G_gᵀ; G_g −W_g²] over its force entries and its
-/// cone rows, is factored on its own (a dense LU of at most 12 × 12). W² is applied, never
-/// W⁻²: near the optimum W has entries both huge and tiny, and eliminating the cone rows
-/// through W⁻² (the normal equations) loses the digits that the last iterations need. What
-/// remains is a system in the equality multipliers and the shared variable, of size
-/// n_eq + 1 (at most 8), solved by LU.
-struct Factor {
+/// cone rows, is solved on its own: in closed form when G_g is square (dz = G_g⁻ᵀ r₁,
+/// dx = G_g⁻¹ (r₂ + W² dz): W², the only ill-conditioned factor, is applied and never
+/// inverted), else by a dense LU of at most 12 × 12. Eliminating the cone rows through W⁻²
+/// instead (the normal equations) loses the digits the last iterations need. What remains
+/// is a system in the equality multipliers and the shared variable, of size n_eq + 1 (at
+/// most 8), equilibrated and solved by LU.
+struct Factor<'a> {
     groups: Vec<GroupFactor>,
-    lu: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    lu: nalgebra::LU<f64, nalgebra::Const<{ MAX_EQ + 1 }>, nalgebra::Const<{ MAX_EQ + 1 }>>,
     /// The symmetric scaling of the reduced system (its LU is of diag(b) T diag(b)).
-    balance: Vec<f64>,
-    /// W² per cone row block (for the refinement's residuals), as the scaling itself.
-    scaling: Scaling,
+    balance: VT,
+    scaling: &'a Scaling,
 }
 
-/// How a group's block is solved: in closed form when G_g is square (dz = G_g⁻ᵀ r₁,
-/// dx = G_g⁻¹ (r₂ + W² dz): the only ill-conditioned factor, W², is applied, never
-/// inverted), else by LU.
-enum Block {
-    Square {
-        inverse: DMatrix<f64>,
-        w2: DMatrix<f64>,
+/// A group's factor: nothing to store when G_g is square (its solves are in closed form),
+/// else the LU of its block and its responses to the equality multipliers (one column each)
+/// and to the shared variable.
+enum GroupFactor {
+    Square,
+    /// A split group: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
+    /// responses as for LU groups.
+    Extra {
+        schur: nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
+        ex: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+        ez: nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
+        fx: V4,
+        fz: VR,
     },
-    Lu(nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>),
+    Lu {
+        lu: Box<nalgebra::LU<f64, nalgebra::Const<KDIM>, nalgebra::Const<KDIM>>>,
+        ex: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+        ez: nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
+        fx: V4,
+        fz: VR,
+    },
 }
 
-impl Block {
-    /// [dx; dz] with G_gᵀ dz = r₁, G_g dx − W² dz = r₂, over r = [r₁; r₂] in place.
-    fn solve_mut(&self, nv: usize, r: &mut DVector<f64>) -> bool {
-        match self {
-            Block::Lu(lu) => lu.solve_mut(r),
-            Block::Square { inverse, w2 } => {
-                let dz = inverse.tr_mul(&r.rows(0, nv));
-                let dx = inverse * (r.rows(nv, nv) + w2 * &dz);
-                r.rows_mut(0, nv).copy_from(&dx);
-                r.rows_mut(nv, nv).copy_from(&dz);
-                true
-            }
-        }
+impl GroupFactor {
+    /// (dx, dz) with G_gᵀ dz = r₁ and G_g dx − W² dz = r₂ (LU groups).
+    fn solve_lu(
+        lu: &nalgebra::LU<f64, nalgebra::Const<KDIM>, nalgebra::Const<KDIM>>,
+        r1: &V4,
+        r2: &VR,
+    ) -> (V4, VR) {
+        let mut r = VK::zeros();
+        r.fixed_rows_mut::<BLOCK>(0).copy_from(r1);
+        r.fixed_rows_mut::<MAX_ROWS>(BLOCK).copy_from(r2);
+        lu.solve_mut(&mut r);
+        (
+            r.fixed_rows::<BLOCK>(0).into(),
+            r.fixed_rows::<MAX_ROWS>(BLOCK).into(),
+        )
     }
+}
 
-    fn solve_columns(&self, nv: usize, m: &mut DMatrix<f64>) -> bool {
-        (0..m.ncols()).all(|j| {
-            let mut c = m.column(j).into_owned();
-            let ok = self.solve_mut(nv, &mut c);
-            m.set_column(j, &c);
-            ok
-        })
+/// W'² u over a split group's square part (u over its square rows): the extras are
+/// non-negative rows, so W² does not mix them in.
+fn w2_square(cones: &[Cone], scaling: &Scaling, data: &GroupData, sp: &Split, u: &V4) -> V4 {
+    let mut full = [0.0; MAX_ROWS];
+    for i in 0..data.nv {
+        full[sp.square[i]] = u[i];
     }
+    w2_group(cones, scaling, data, &mut full[..data.rows.len()]);
+    V4::from_fn(|i, _| if i < data.nv { full[sp.square[i]] } else { 0.0 })
 }
 
-struct GroupFactor {
-    lu: Block,
-    /// The group's force entries (its first `nv` slots) and cone rows, in the block's order.
-    nv: usize,
-    rows: Vec<usize>,
-    /// The block's responses to the equality multipliers (K_g⁻¹ [A_gᵀ; 0], one column per
-    /// equality row) and to the shared variable (K_g⁻¹ [0; g_shared]).
-    e: DMatrix<f64>,
-    f: DVector<f64>,
+/// (dx, dz) with G_gᵀ dz = r₁ and G_g dx − W² dz = r₂ for a split group: dz_e from the
+/// Schur complement, then the square part in closed form.
+fn solve_split(
+    cones: &[Cone],
+    scaling: &Scaling,
+    data: &GroupData,
+    sp: &Split,
+    schur: &nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
+    r1: &V4,
+    r2: &VR,
+) -> (V4, VR) {
+    let nv = data.nv;
+    let r2s = V4::from_fn(|i, _| if i < nv { r2[sp.square[i]] } else { 0.0 });
+    let y0 = sp.inverse.tr_mul(r1);
+    let wy0 = w2_square(cones, scaling, data, sp, &y0);
+    let mut rhs = sp.v.tr_mul(&(r2s + wy0));
+    for j in 0..BLOCK {
+        rhs[j] = if j < sp.k {
+            rhs[j] - r2[sp.extra[j]]
+        } else {
+            0.0
+        };
+    }
+    let dze = schur.solve(&rhs);
+    let dzs = y0 - sp.v * dze;
+    let wdzs = w2_square(cones, scaling, data, sp, &dzs);
+    let dx = sp.inverse * (r2s + wdzs);
+    let mut dz = VR::zeros();
+    for i in 0..nv {
+        dz[sp.square[i]] = dzs[i];
+    }
+    for j in 0..sp.k {
+        dz[sp.extra[j]] = dze[j];
+    }
+    (dx, dz)
 }
 
-impl Factor {
-    fn new(p: &Problem, scaling: &Scaling) -> Option<Factor> {
+/// dx = G_g⁻¹ (r₂ + W² dz) for a square group.
+fn square_x(
+    cones: &[Cone],
+    scaling: &Scaling,
+    data: &GroupData,
+    inverse: &nalgebra::SMatrix<f64, BLOCK, BLOCK>,
+    r2: &VR,
+    dz: &V4,
+) -> V4 {
+    let mut w = [0.0; BLOCK];
+    w[..data.nv].copy_from_slice(&dz.as_slice()[..data.nv]);
+    w2_group(cones, scaling, data, &mut w[..data.nv]);
+    let rhs = V4::from_fn(|i, _| if i < data.nv { r2[i] + w[i] } else { 0.0 });
+    inverse * rhs
+}
+
+impl<'a> Factor<'a> {
+    fn new(p: &Problem, scaling: &'a Scaling) -> Option<Factor<'a>> {
         let n_eq = p.n_eq();
-        let shared = p.shared();
-        let mut groups = Vec::with_capacity(p.groups.len());
-        let mut t = DMatrix::<f64>::zeros(n_eq + 1, n_eq + 1);
-        for e in 0..n_eq {
-            t[(e, n_eq)] = p.a[e * p.n + shared];
-            t[(n_eq, e)] = p.a[e * p.n + shared];
-        }
-        let mut column = Vec::new();
-        for (g, vars) in p.groups.iter().enumerate() {
-            let nv = vars.iter().take_while(|&&j| j != usize::MAX).count();
-            let rows: Vec<usize> = p.group_cones[g]
-                .iter()
-                .flat_map(|&c| p.cones[c].start..p.cones[c].start + p.cones[c].dim)
-                .collect();
-            let d = nv + rows.len();
-            let mut k = DMatrix::<f64>::zeros(d, d);
-            for (i, &r) in rows.iter().enumerate() {
-                for v in 0..nv {
-                    k[(nv + i, v)] = p.g[r][v];
-                    k[(v, nv + i)] = p.g[r][v];
+        let mut t = p.t_const;
+        let mut groups = Vec::with_capacity(p.data.len());
+        let mut column = [0.0; MAX_ROWS];
+        for data in &p.data {
+            let nv = data.nv;
+            let nr = data.rows.len();
+            if data.inverse.is_some() {
+                // −P_gᵀ W² P_g, column by column of P_g.
+                let mut wp = data.p;
+                for eq in 0..n_eq {
+                    let col = &mut column[..nv];
+                    for v in 0..nv {
+                        col[v] = wp[(v, eq)];
+                    }
+                    w2_group(&p.cones, scaling, data, col);
+                    for v in 0..nv {
+                        wp[(v, eq)] = col[v];
+                    }
                 }
-            }
-            // −W² on the diagonal blocks, cone by cone.
-            let mut offset = nv;
-            for &c in &p.group_cones[g] {
-                let cone = p.cones[c];
-                let eta = scaling.eta[c];
-                if !cone.soc {
-                    k[(offset, offset)] = -eta * eta;
-                } else {
-                    let w = &scaling.wbar[cone.start..cone.start + cone.dim];
-                    for j in 0..cone.dim {
-                        column.clear();
-                        column.resize(cone.dim, 0.0);
-                        column[j] = 1.0;
-                        soc_apply(eta, w, &mut column, false);
-                        soc_apply(eta, w, &mut column, false);
-                        for (i, v) in column.iter().enumerate() {
-                            k[(offset + i, offset + j)] = -v;
+                for e in 0..n_eq {
+                    for f in e..n_eq {
+                        let mut acc = 0.0;
+                        for v in 0..nv {
+                            acc += data.p[(v, e)] * wp[(v, f)];
+                        }
+                        t[(e, f)] -= acc;
+                        if f != e {
+                            t[(f, e)] -= acc;
                         }
                     }
                 }
-                offset += cone.dim;
+                groups.push(GroupFactor::Square);
+                continue;
+            }
+            if let Some(sp) = &data.split {
+                // S = VᵀW'²V + Ω².
+                let mut wv = nalgebra::SMatrix::<f64, BLOCK, BLOCK>::zeros();
+                for j in 0..sp.k {
+                    let col: V4 = sp.v.column(j).into();
+                    wv.set_column(j, &w2_square(&p.cones, scaling, data, sp, &col));
+                }
+                let mut schur = sp.v.tr_mul(&wv);
+                let mut full = [0.0; MAX_ROWS];
+                for j in 0..BLOCK {
+                    for i in 0..BLOCK {
+                        if i >= sp.k || j >= sp.k {
+                            schur[(i, j)] = if i == j { 1.0 } else { 0.0 };
+                        }
+                    }
+                    if j < sp.k {
+                        full.iter_mut().for_each(|v| *v = 0.0);
+                        full[sp.extra[j]] = 1.0;
+                        w2_group(&p.cones, scaling, data, &mut full[..nr]);
+                        schur[(j, j)] += full[sp.extra[j]];
+                    }
+                }
+                let schur = nalgebra::Cholesky::new(schur)?;
+                let solve =
+                    |r1: &V4, r2: &VR| solve_split(&p.cones, scaling, data, sp, &schur, r1, r2);
+                let mut ex = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::zeros();
+                let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
+                for eq in 0..n_eq {
+                    let (x, z) = solve(&data.a.column(eq).into(), &VR::zeros());
+                    ex.set_column(eq, &x);
+                    ez.set_column(eq, &z);
+                }
+                let (fx, fz) = solve(&V4::zeros(), &data.g_shared);
+                let ax = data.a.tr_mul(&ex);
+                let af = data.a.tr_mul(&fx);
+                let gz = data.g_shared.tr_mul(&ez);
+                for eq in 0..n_eq {
+                    for eq2 in 0..n_eq {
+                        t[(eq, eq2)] -= ax[(eq, eq2)];
+                    }
+                    t[(eq, n_eq)] -= af[eq];
+                    t[(n_eq, eq)] -= gz[eq];
+                }
+                t[(n_eq, n_eq)] -= data.g_shared.dot(&fz);
+                groups.push(GroupFactor::Extra {
+                    schur,
+                    ex,
+                    ez,
+                    fx,
+                    fz,
+                });
+                continue;
+            }
+            // −W² over the group's rows, column by column.
+            let mut k = nalgebra::SMatrix::<f64, KDIM, KDIM>::zeros();
+            for j in 0..nr {
+                let col = &mut column[..nr];
+                col.iter_mut().for_each(|v| *v = 0.0);
+                col[j] = 1.0;
+                w2_group(&p.cones, scaling, data, col);
+                for i in 0..nr {
+                    k[(BLOCK + i, BLOCK + j)] = -col[i];
+                }
+            }
+            for i in 0..nr {
+                for v in 0..nv {
+                    k[(BLOCK + i, v)] = data.g[(i, v)];
+                    k[(v, BLOCK + i)] = data.g[(i, v)];
+                }
+            }
+            for v in nv..BLOCK {
+                k[(v, v)] = 1.0;
+            }
+            for i in nr..MAX_ROWS {
+                k[(BLOCK + i, BLOCK + i)] = 1.0;
             }
             if !k.iter().all(|v| v.is_finite()) {
                 return None;
             }
-            let lu = match &p.inverse[g] {
-                Some(inverse) => Block::Square {
-                    inverse: inverse.clone(),
-                    w2: -k.view((nv, nv), (nv, nv)).into_owned(),
-                },
-                None => Block::Lu(k.lu()),
-            };
-            let mut e = DMatrix::<f64>::zeros(d, n_eq);
-            for eq in 0..n_eq {
-                for v in 0..nv {
-                    e[(v, eq)] = p.a[eq * p.n + vars[v]];
-                }
-            }
-            let mut f = DVector::<f64>::zeros(d);
-            for (i, &r) in rows.iter().enumerate() {
-                f[nv + i] = p.g[r][BLOCK];
-            }
-            if !lu.solve_columns(nv, &mut e) || !lu.solve_mut(nv, &mut f) {
+            let lu = k.lu();
+            if !lu.is_invertible() {
                 return None;
             }
-            // The reduced system's terms: A dx and the shared row gᵀ dz, through the block.
+            let mut ex = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::zeros();
+            let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
             for eq in 0..n_eq {
-                let a = &p.a[eq * p.n..(eq + 1) * p.n];
+                let (x, z) = GroupFactor::solve_lu(&lu, &data.a.column(eq).into(), &VR::zeros());
+                ex.set_column(eq, &x);
+                ez.set_column(eq, &z);
+            }
+            let (fx, fz) = GroupFactor::solve_lu(&lu, &V4::zeros(), &data.g_shared);
+            // The reduced system's terms: A dx and the shared row gᵀ dz, through the block.
+            let ax = data.a.tr_mul(&ex);
+            let af = data.a.tr_mul(&fx);
+            let gz = data.g_shared.tr_mul(&ez);
+            for eq in 0..n_eq {
                 for eq2 in 0..n_eq {
-                    let ax: f64 = (0..nv).map(|v| a[vars[v]] * e[(v, eq2)]).sum();
-                    t[(eq, eq2)] -= ax;
+                    t[(eq, eq2)] -= ax[(eq, eq2)];
                 }
-                let ax: f64 = (0..nv).map(|v| a[vars[v]] * f[v]).sum();
-                t[(eq, n_eq)] -= ax;
+                t[(eq, n_eq)] -= af[eq];
+                t[(n_eq, eq)] -= gz[eq];
             }
-            for eq2 in 0..n_eq {
-                let gz: f64 = (0..rows.len())
-                    .map(|i| p.g[rows[i]][BLOCK] * e[(nv + i, eq2)])
-                    .sum();
-                t[(n_eq, eq2)] -= gz;
-            }
-            let gz: f64 = (0..rows.len())
-                .map(|i| p.g[rows[i]][BLOCK] * f[nv + i])
-                .sum();
-            t[(n_eq, n_eq)] -= gz;
-            groups.push(GroupFactor { lu, nv, rows, e, f });
+            t[(n_eq, n_eq)] -= data.g_shared.dot(&fz);
+            groups.push(GroupFactor::Lu {
+                lu: Box::new(lu),
+                ex,
+                ez,
+                fx,
+                fz,
+            });
         }
         if !t.iter().all(|v| v.is_finite()) {
             return None;
         }
-        if std::env::var_os("GRASP_IPM_TRACE").is_some() {
-            let sv = t.clone().singular_values();
-            eprintln!("   T cond {:e} max {:e}", sv.max() / sv.min(), sv.max());
-        }
         // Scaled symmetrically to unit diagonal where it has one: its entries span many
         // orders of magnitude near the optimum, and LU's pivoting then works on like sizes.
-        let balance: Vec<f64> = (0..=n_eq)
-            .map(|i| {
-                let d = t[(i, i)].abs();
-                if d > 0.0 {
-                    1.0 / d.sqrt()
-                } else {
-                    1.0
-                }
-            })
-            .collect();
-        for i in 0..=n_eq {
-            for j in 0..=n_eq {
+        let balance = VT::from_fn(|i, _| {
+            let d = t[(i, i)].abs();
+            if d > 0.0 {
+                1.0 / d.sqrt()
+            } else {
+                1.0
+            }
+        });
+        for i in 0..=MAX_EQ {
+            for j in 0..=MAX_EQ {
                 t[(i, j)] *= balance[i] * balance[j];
             }
         }
@@ -637,7 +927,7 @@ impl Factor {
             groups,
             lu,
             balance,
-            scaling: scaling.clone(),
+            scaling,
         })
     }
 
@@ -645,56 +935,79 @@ impl Factor {
     fn solve_once(&self, p: &Problem, bx: &[f64], by: &[f64], bz: &[f64]) -> [Vec<f64>; 3] {
         let n_eq = p.n_eq();
         let shared = p.shared();
-        // Each block's response to its own right-hand side.
-        let mut own = Vec::with_capacity(self.groups.len());
-        let mut rhs = DVector::<f64>::zeros(n_eq + 1);
+        let mut rhs = VT::zeros();
         rhs.rows_mut(0, n_eq).copy_from_slice(by);
         rhs[n_eq] = bx[shared];
-        for (g, gf) in self.groups.iter().enumerate() {
+        // Each block's response to its own right-hand side (for a square block: dz, and
+        // its r₂ kept for the second half).
+        let mut own = Vec::with_capacity(self.groups.len());
+        for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             let vars = &p.groups[g];
-            let mut r = DVector::<f64>::zeros(gf.nv + gf.rows.len());
-            for v in 0..gf.nv {
-                r[v] = bx[vars[v]];
-            }
-            for (i, &row) in gf.rows.iter().enumerate() {
-                r[gf.nv + i] = bz[row];
-            }
-            gf.lu.solve_mut(gf.nv, &mut r);
+            let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
+            let r2 = VR::from_fn(|i, _| data.rows.get(i).map_or(0.0, |&r| bz[r]));
+            let (x, z) = match (gf, &data.inverse) {
+                (GroupFactor::Lu { lu, .. }, _) => GroupFactor::solve_lu(lu, &r1, &r2),
+                (GroupFactor::Extra { schur, .. }, _) => {
+                    let sp = data.split.as_ref().expect("split groups have one");
+                    solve_split(&p.cones, &self.scaling, data, sp, schur, &r1, &r2)
+                }
+                (GroupFactor::Square, Some(inverse)) => {
+                    let dz = inverse.tr_mul(&r1);
+                    let x = square_x(&p.cones, &self.scaling, data, inverse, &r2, &dz);
+                    let mut z = VR::zeros();
+                    z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz);
+                    (x, z)
+                }
+                (GroupFactor::Square, None) => unreachable!("square groups have an inverse"),
+            };
+            let ax = data.a.tr_mul(&x);
             for eq in 0..n_eq {
-                let a = &p.a[eq * p.n..(eq + 1) * p.n];
-                rhs[eq] -= (0..gf.nv).map(|v| a[vars[v]] * r[v]).sum::<f64>();
+                rhs[eq] -= ax[eq];
             }
-            rhs[n_eq] -= (0..gf.rows.len())
-                .map(|i| p.g[gf.rows[i]][BLOCK] * r[gf.nv + i])
-                .sum::<f64>();
-            own.push(r);
+            rhs[n_eq] -= data.g_shared.dot(&z);
+            own.push((x, z, r2));
         }
-        for (r, b) in rhs.iter_mut().zip(&self.balance) {
-            *r *= b;
-        }
-        let mut sol = self.lu.solve(&rhs).unwrap_or(rhs);
-        for (r, b) in sol.iter_mut().zip(&self.balance) {
-            *r *= b;
-        }
-        let dy: Vec<f64> = sol.rows(0, n_eq).iter().copied().collect();
+        let scaled = rhs.component_mul(&self.balance);
+        let sol = self
+            .lu
+            .solve(&scaled)
+            .unwrap_or(scaled)
+            .component_mul(&self.balance);
+        let dy_t =
+            nalgebra::SVector::<f64, MAX_EQ>::from_fn(|i, _| if i < n_eq { sol[i] } else { 0.0 });
         let dshared = sol[n_eq];
         let mut dx = vec![0.0; p.n];
         let mut dz = vec![0.0; p.g.len()];
-        for (g, (gf, mut r)) in self.groups.iter().zip(own).enumerate() {
-            r -= &gf.e * sol.rows(0, n_eq) + &gf.f * dshared;
+        for (g, ((gf, data), (x, z, r2))) in self.groups.iter().zip(&p.data).zip(own).enumerate() {
+            let (x, z) = match (gf, &data.inverse) {
+                (GroupFactor::Lu { ex, ez, fx, fz, .. }, _)
+                | (GroupFactor::Extra { ex, ez, fx, fz, .. }, _) => {
+                    (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
+                }
+                (GroupFactor::Square, Some(inverse)) => {
+                    let dz4 = z.fixed_rows::<BLOCK>(0) - data.p * dy_t;
+                    let r2 = r2 - data.g_shared * dshared;
+                    let x = square_x(&p.cones, &self.scaling, data, inverse, &r2, &dz4);
+                    let mut z = VR::zeros();
+                    z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz4);
+                    (x, z)
+                }
+                (GroupFactor::Square, None) => unreachable!("square groups have an inverse"),
+            };
             let vars = &p.groups[g];
-            for v in 0..gf.nv {
-                dx[vars[v]] = r[v];
+            for v in 0..data.nv {
+                dx[vars[v]] = x[v];
             }
-            for (i, &row) in gf.rows.iter().enumerate() {
-                dz[row] = r[gf.nv + i];
+            for (i, &row) in data.rows.iter().enumerate() {
+                dz[row] = z[i];
             }
         }
         dx[shared] = dshared;
-        [dx, dy, dz]
+        [dx, sol.rows(0, n_eq).iter().copied().collect(), dz]
     }
 
-    /// The solve, refined against the unreduced system (W² applied in closed form).
+    /// The solve, refined against the unreduced system (W² applied in closed form) while
+    /// that helps.
     fn solve(&self, p: &Problem, bx: &[f64], by: &[f64], bz: &[f64]) -> [Vec<f64>; 3] {
         let mut best = self.solve_once(p, bx, by, bz);
         let size = norm_inf(bx).max(norm_inf(by)).max(norm_inf(bz));
@@ -715,11 +1028,8 @@ impl Factor {
             (err, [ex, ey, ez])
         };
         let (mut err, mut res) = residual(&best);
-        for _ in 0..3 {
-            if std::env::var_os("GRASP_IPM_TRACE").is_some() {
-                eprintln!("   refine err {:e}", err / size);
-            }
-            if !(err > 1e-15 * size) {
+        for _ in 0..2 {
+            if !(err > 1e-13 * size) {
                 break;
             }
             let [ex, ey, ez] = &res;
@@ -889,7 +1199,8 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         Some((merit, x, y, z, at)) if merit <= settings.tolerance => Ok(finish(x, &y, &z, at)),
         _ => Err(fail(why, it)),
     };
-    for it in 0..MAX_ITER {
+    let cap = MAX_ITER.min(settings.max_iter);
+    for it in 0..cap {
         // Residuals.
         let mut rx = p.c.clone();
         p.at_times_add(&y, &mut rx);
@@ -908,11 +1219,6 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         let own = gap_abs / pcost.abs().max(dcost.abs());
         if !(pres.is_finite() && dres.is_finite() && rel_gap.is_finite()) {
             return give_up(best, "lost its way (a non-finite iterate)", it);
-        }
-        if std::env::var_os("GRASP_IPM_TRACE").is_some() {
-            eprintln!(
-                "{it:3} pres {pres:9.2e} dres {dres:9.2e} gap {rel_gap:9.2e} pcost {pcost:.12e}"
-            );
         }
         if pres <= tol && dres <= tol && (gap_abs <= 0.01 * tol || own <= tol) {
             return Ok(finish(x, &y, &z, it));
@@ -1001,7 +1307,7 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         x.iter_mut().zip(&dx).for_each(|(v, d)| *v += alpha * d);
         y.iter_mut().zip(&dy).for_each(|(v, d)| *v += alpha * d);
     }
-    give_up(best, "did not converge", MAX_ITER)
+    give_up(best, "did not converge", cap)
 }
 
 #[cfg(test)]

@@ -40,10 +40,14 @@ pub struct Settings {
 pub struct SolverSettings {
     /// Absolute and relative gap / feasibility tolerance. Default 1e-9.
     pub tolerance: f64,
-    /// Iteration cap of the first attempt. Default 200.
+    /// Iteration cap of the first attempts (the dedicated solver's, itself capped at 80, and
+    /// clarabel's fast one). Default 200.
     pub max_iter: u32,
     /// Iteration cap of the fallback attempt. Default 500.
     pub fallback_max_iter: u32,
+    /// Try the dedicated solver ([`crate::ipm`]) before clarabel. Default true; off, every
+    /// program goes to clarabel (for comparisons, and as a check on the dedicated solver).
+    pub dedicated: bool,
 }
 
 /// When ε stops refining its bracket.
@@ -87,6 +91,7 @@ impl Default for SolverSettings {
             tolerance: 1e-9,
             max_iter: 200,
             fallback_max_iter: 500,
+            dedicated: true,
         }
     }
 }

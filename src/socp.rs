@@ -239,6 +239,12 @@ impl Program {
             iterations: 0,
         };
         if attempt == Attempt::Dedicated {
+            if !settings.dedicated {
+                return Err(Failure {
+                    status: "the dedicated solver is off".into(),
+                    iterations: 0,
+                });
+            }
             return crate::ipm::solve(self, settings);
         }
         if attempt != Attempt::Fast {

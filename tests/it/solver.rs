@@ -125,11 +125,11 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
         let ours = match dedicated.solve_with(&solver, Attempt::Dedicated) {
             Ok(ours) => ours,
             Err(f) => {
-                if std::env::var_os("GRASP_SOLVER_DEBUG").is_some() {
-                    let kinds: Vec<_> = map.models.iter().map(|c| c.kind().as_str()).collect();
-                    eprintln!("{total} {kinds:?}, ρ {rho}, rank {}: {f:?}", r.rank);
-                    std::fs::write(format!("/tmp/ipm_fail_{total}.toml"), &text).unwrap();
-                }
+                let kinds: Vec<_> = map.models.iter().map(|c| c.kind().as_str()).collect();
+                eprintln!(
+                    "fell back: {kinds:?}, ρ {rho}, rank {}: {}",
+                    r.rank, f.status
+                );
                 continue;
             }
         };
@@ -163,26 +163,43 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     assert!(solved * 100 >= total * 97, "{solved}/{total}");
 }
 
-/// Trace one file through the dedicated solver (GRASP_IPM_FILE=path, GRASP_IPM_TRACE=1).
 #[test]
-fn trace_one() {
-    let Some(path) = std::env::var_os("GRASP_IPM_FILE") else {
-        return;
-    };
+fn tmp_iterations() {
     let settings = Settings::default();
-    let text = std::fs::read_to_string(path).unwrap();
-    let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
-    let map = GraspMap::new(&grasp).unwrap();
-    let r = rank(&map, &settings);
-    let rho: f64 = std::env::var("GRASP_IPM_RHO").map_or(1.0, |v| v.parse().unwrap());
-    let (dedicated, _) = margin_program(&map, &r, rho, DEDICATED);
-    let out = dedicated.solve_with(&SolverSettings::default(), Attempt::Dedicated);
-    eprintln!("{:?}", out.map(|s| s.x[map.columns()]));
-    let (plain, _) = margin_program(&map, &r, rho, Formulation::PLAIN);
-    eprintln!(
-        "clarabel {:?}",
-        plain
-            .solve(&SolverSettings::default())
-            .map(|s| s.x[map.columns()])
-    );
+    for k in [4usize, 64, 1024] {
+        let mut s = String::from("[defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n");
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        for i in 0..k {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / k as f64;
+            let r = (1.0 - z * z).sqrt();
+            let (sn, cs) = (golden * i as f64).sin_cos();
+            let p = [r * cs, r * sn, z];
+            let n = [-p[0] + 0.1 * sn, -p[1] + 0.1 * cs, -p[2]];
+            s += &format!(
+                "[[contact]]\nposition = [{}, {}, {}]\nnormal = [{}, {}, {}]\n",
+                p[0], p[1], p[2], n[0], n[1], n[2]
+            );
+        }
+        let grasp = grasp::input::parse_grasp(&s, &settings).unwrap();
+        let map = GraspMap::new(&grasp).unwrap();
+        let r = rank(&map, &settings);
+        let (d, _) = margin_program(&map, &r, 1.0, DEDICATED);
+        let ours = d.solve_with(&settings.solver, Attempt::Dedicated).unwrap();
+        let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
+        let theirs = plain.solve_with(&settings.solver, Attempt::Fast).unwrap();
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            let _ = d.solve_with(&settings.solver, Attempt::Dedicated);
+        }
+        let a = t.elapsed() / 20;
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            let _ = plain.solve_with(&settings.solver, Attempt::Fast);
+        }
+        let b = t.elapsed() / 20;
+        eprintln!(
+            "k {k}: ours {} iterations {a:?}, clarabel {} {b:?}",
+            ours.iterations, theirs.iterations
+        );
+    }
 }
