@@ -645,6 +645,8 @@ struct Factor<'a> {
     lu: nalgebra::LU<f64, nalgebra::Const<{ MAX_EQ + 1 }>, nalgebra::Const<{ MAX_EQ + 1 }>>,
     /// The symmetric scaling of the reduced system (its LU is of diag(b) T diag(b)).
     balance: VT,
+    /// Per group: W² over its square part, and its extra rows' entries.
+    w2: Vec<(M4, V4)>,
     scaling: &'a Scaling,
 }
 
@@ -689,44 +691,58 @@ impl GroupFactor {
     }
 }
 
-/// W'² u over a split group's square part (u over its square rows): the extras are
-/// non-negative rows, so W² does not mix them in.
-fn w2_square(cones: &[Cone], scaling: &Scaling, data: &GroupData, sp: &Split, u: &V4) -> V4 {
+/// W² over a group's square part (its rows in order for a square group, `Split::square`
+/// for a split one) as a matrix, and the extra rows' diagonal entries: W applied in closed
+/// form to unit vectors, once per iteration.
+fn square_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> (M4, V4) {
+    let nv = data.nv;
+    let nr = data.rows.len();
+    let (square, extra, k) = match &data.split {
+        Some(sp) => (sp.square, sp.extra, sp.k),
+        None => ([0, 1, 2, 3], [0; BLOCK], 0),
+    };
+    let mut m = M4::zeros();
+    let mut omega = V4::zeros();
     let mut full = [0.0; MAX_ROWS];
-    for i in 0..data.nv {
-        full[sp.square[i]] = u[i];
+    for j in 0..nv {
+        full.iter_mut().for_each(|v| *v = 0.0);
+        full[square[j]] = 1.0;
+        w2_group(cones, scaling, data, &mut full[..nr]);
+        for i in 0..nv {
+            m[(i, j)] = full[square[i]];
+        }
     }
-    w2_group(cones, scaling, data, &mut full[..data.rows.len()]);
-    V4::from_fn(|i, _| if i < data.nv { full[sp.square[i]] } else { 0.0 })
+    for j in 0..k {
+        full.iter_mut().for_each(|v| *v = 0.0);
+        full[extra[j]] = 1.0;
+        w2_group(cones, scaling, data, &mut full[..nr]);
+        omega[j] = full[extra[j]];
+    }
+    (m, omega)
 }
+
+type M4 = nalgebra::SMatrix<f64, BLOCK, BLOCK>;
 
 /// (dx, dz) with G_gᵀ dz = r₁ and G_g dx − W² dz = r₂ for a split group: dz_e from the
 /// Schur complement, then the square part in closed form.
 fn solve_split(
-    cones: &[Cone],
-    scaling: &Scaling,
     data: &GroupData,
     sp: &Split,
     schur: &nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
+    w2: &M4,
     r1: &V4,
     r2: &VR,
 ) -> (V4, VR) {
     let nv = data.nv;
     let r2s = V4::from_fn(|i, _| if i < nv { r2[sp.square[i]] } else { 0.0 });
     let y0 = sp.inverse.tr_mul(r1);
-    let wy0 = w2_square(cones, scaling, data, sp, &y0);
-    let mut rhs = sp.v.tr_mul(&(r2s + wy0));
+    let mut rhs = sp.v.tr_mul(&(r2s + w2 * y0));
     for j in 0..BLOCK {
-        rhs[j] = if j < sp.k {
-            rhs[j] - r2[sp.extra[j]]
-        } else {
-            0.0
-        };
+        rhs[j] = if j < sp.k { rhs[j] - r2[sp.extra[j]] } else { 0.0 };
     }
     let dze = schur.solve(&rhs);
     let dzs = y0 - sp.v * dze;
-    let wdzs = w2_square(cones, scaling, data, sp, &dzs);
-    let dx = sp.inverse * (r2s + wdzs);
+    let dx = sp.inverse * (r2s + w2 * dzs);
     let mut dz = VR::zeros();
     for i in 0..nv {
         dz[sp.square[i]] = dzs[i];
@@ -738,19 +754,8 @@ fn solve_split(
 }
 
 /// dx = G_g⁻¹ (r₂ + W² dz) for a square group.
-fn square_x(
-    cones: &[Cone],
-    scaling: &Scaling,
-    data: &GroupData,
-    inverse: &nalgebra::SMatrix<f64, BLOCK, BLOCK>,
-    r2: &VR,
-    dz: &V4,
-) -> V4 {
-    let mut w = [0.0; BLOCK];
-    w[..data.nv].copy_from_slice(&dz.as_slice()[..data.nv]);
-    w2_group(cones, scaling, data, &mut w[..data.nv]);
-    let rhs = V4::from_fn(|i, _| if i < data.nv { r2[i] + w[i] } else { 0.0 });
-    inverse * rhs
+fn square_x(inverse: &M4, w2: &M4, r2: &VR, dz: &V4) -> V4 {
+    inverse * (r2.fixed_rows::<BLOCK>(0) + w2 * dz)
 }
 
 impl<'a> Factor<'a> {
@@ -758,23 +763,16 @@ impl<'a> Factor<'a> {
         let n_eq = p.n_eq();
         let mut t = p.t_const;
         let mut groups = Vec::with_capacity(p.data.len());
+        let mut w2s = Vec::with_capacity(p.data.len());
         let mut column = [0.0; MAX_ROWS];
         for data in &p.data {
             let nv = data.nv;
             let nr = data.rows.len();
+            let (w2, omega) = square_w2(&p.cones, scaling, data);
+            w2s.push((w2, omega));
             if data.inverse.is_some() {
-                // −P_gᵀ W² P_g, column by column of P_g.
-                let mut wp = data.p;
-                for eq in 0..n_eq {
-                    let col = &mut column[..nv];
-                    for v in 0..nv {
-                        col[v] = wp[(v, eq)];
-                    }
-                    w2_group(&p.cones, scaling, data, col);
-                    for v in 0..nv {
-                        wp[(v, eq)] = col[v];
-                    }
-                }
+                // −P_gᵀ W² P_g.
+                let wp = w2 * data.p;
                 for e in 0..n_eq {
                     for f in e..n_eq {
                         let mut acc = 0.0;
@@ -792,13 +790,7 @@ impl<'a> Factor<'a> {
             }
             if let Some(sp) = &data.split {
                 // S = VᵀW'²V + Ω².
-                let mut wv = nalgebra::SMatrix::<f64, BLOCK, BLOCK>::zeros();
-                for j in 0..sp.k {
-                    let col: V4 = sp.v.column(j).into();
-                    wv.set_column(j, &w2_square(&p.cones, scaling, data, sp, &col));
-                }
-                let mut schur = sp.v.tr_mul(&wv);
-                let mut full = [0.0; MAX_ROWS];
+                let mut schur = sp.v.tr_mul(&(w2 * sp.v));
                 for j in 0..BLOCK {
                     for i in 0..BLOCK {
                         if i >= sp.k || j >= sp.k {
@@ -806,15 +798,12 @@ impl<'a> Factor<'a> {
                         }
                     }
                     if j < sp.k {
-                        full.iter_mut().for_each(|v| *v = 0.0);
-                        full[sp.extra[j]] = 1.0;
-                        w2_group(&p.cones, scaling, data, &mut full[..nr]);
-                        schur[(j, j)] += full[sp.extra[j]];
+                        schur[(j, j)] += omega[j];
                     }
                 }
                 let schur = nalgebra::Cholesky::new(schur)?;
                 let solve =
-                    |r1: &V4, r2: &VR| solve_split(&p.cones, scaling, data, sp, &schur, r1, r2);
+                    |r1: &V4, r2: &VR| solve_split(data, sp, &schur, &w2, r1, r2);
                 let mut ex = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::zeros();
                 let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
                 for eq in 0..n_eq {
@@ -927,6 +916,7 @@ impl<'a> Factor<'a> {
             groups,
             lu,
             balance,
+            w2: w2s,
             scaling,
         })
     }
@@ -949,11 +939,11 @@ impl<'a> Factor<'a> {
                 (GroupFactor::Lu { lu, .. }, _) => GroupFactor::solve_lu(lu, &r1, &r2),
                 (GroupFactor::Extra { schur, .. }, _) => {
                     let sp = data.split.as_ref().expect("split groups have one");
-                    solve_split(&p.cones, &self.scaling, data, sp, schur, &r1, &r2)
+                    solve_split(data, sp, schur, &self.w2[g].0, &r1, &r2)
                 }
                 (GroupFactor::Square, Some(inverse)) => {
                     let dz = inverse.tr_mul(&r1);
-                    let x = square_x(&p.cones, &self.scaling, data, inverse, &r2, &dz);
+                    let x = square_x(inverse, &self.w2[g].0, &r2, &dz);
                     let mut z = VR::zeros();
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz);
                     (x, z)
@@ -987,7 +977,7 @@ impl<'a> Factor<'a> {
                 (GroupFactor::Square, Some(inverse)) => {
                     let dz4 = z.fixed_rows::<BLOCK>(0) - data.p * dy_t;
                     let r2 = r2 - data.g_shared * dshared;
-                    let x = square_x(&p.cones, &self.scaling, data, inverse, &r2, &dz4);
+                    let x = square_x(inverse, &self.w2[g].0, &r2, &dz4);
                     let mut z = VR::zeros();
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz4);
                     (x, z)

@@ -166,8 +166,9 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
 #[test]
 fn tmp_iterations() {
     let settings = Settings::default();
-    for k in [4usize, 64, 1024] {
-        let mut s = String::from("[defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n");
+    for (k, kind) in [(4usize, "point-with-friction"), (4, "soft-finger"), (64, "soft-finger"), (1024, "soft-finger")] {
+        let mut s = format!("[defaults]\ntype = \"{kind}\"\nmu = 0.5\n");
+        if kind == "soft-finger" { s += "gamma = 0.05\n"; }
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         for i in 0..k {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / k as f64;
@@ -184,7 +185,7 @@ fn tmp_iterations() {
         let map = GraspMap::new(&grasp).unwrap();
         let r = rank(&map, &settings);
         let (d, _) = margin_program(&map, &r, 1.0, DEDICATED);
-        let ours = d.solve_with(&settings.solver, Attempt::Dedicated).unwrap();
+        let ours = d.solve_with(&settings.solver, Attempt::Dedicated).expect(kind);
         let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
         let theirs = plain.solve_with(&settings.solver, Attempt::Fast).unwrap();
         let t = std::time::Instant::now();
