@@ -24,6 +24,9 @@ const BLOCK: usize = 4;
 /// Iterations before giving up (the programs converge in 10–30).
 const MAX_ITER: u32 = 80;
 
+/// Refinement steps of each Newton solve (each only while it halves the residual).
+const REFINE: usize = 1;
+
 /// A cone of the program, over a run of consecutive cone rows.
 #[derive(Debug, Clone, Copy)]
 struct Cone {
@@ -738,7 +741,11 @@ fn solve_split(
     let y0 = sp.inverse.tr_mul(r1);
     let mut rhs = sp.v.tr_mul(&(r2s + w2 * y0));
     for j in 0..BLOCK {
-        rhs[j] = if j < sp.k { rhs[j] - r2[sp.extra[j]] } else { 0.0 };
+        rhs[j] = if j < sp.k {
+            rhs[j] - r2[sp.extra[j]]
+        } else {
+            0.0
+        };
     }
     let dze = schur.solve(&rhs);
     let dzs = y0 - sp.v * dze;
@@ -802,8 +809,7 @@ impl<'a> Factor<'a> {
                     }
                 }
                 let schur = nalgebra::Cholesky::new(schur)?;
-                let solve =
-                    |r1: &V4, r2: &VR| solve_split(data, sp, &schur, &w2, r1, r2);
+                let solve = |r1: &V4, r2: &VR| solve_split(data, sp, &schur, &w2, r1, r2);
                 let mut ex = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::zeros();
                 let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
                 for eq in 0..n_eq {
@@ -1018,7 +1024,7 @@ impl<'a> Factor<'a> {
             (err, [ex, ey, ez])
         };
         let (mut err, mut res) = residual(&best);
-        for _ in 0..2 {
+        for _ in 0..REFINE {
             if !(err > 1e-13 * size) {
                 break;
             }
@@ -1045,8 +1051,13 @@ impl<'a> Factor<'a> {
         bx: &[f64],
         by: &[f64],
         bz: &[f64],
+        refine: bool,
     ) -> [Vec<f64>; 4] {
-        let [dx, dy, dz] = self.solve(p, bx, by, bz);
+        let [dx, dy, dz] = if refine {
+            self.solve(p, bx, by, bz)
+        } else {
+            self.solve_once(p, bx, by, bz)
+        };
         let mut wdz = dz.clone();
         scaling.apply(&p.cones, &mut wdz, false);
         [dx, dy, dz, wdz]
@@ -1150,7 +1161,7 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
     };
     let factor = Factor::new(&p, &unit).ok_or_else(|| fail("singular at the start", 0))?;
     let zeros_n = vec![0.0; n];
-    let [mut x, _, sneg, _] = factor.newton(&p, &unit, &zeros_n, &p.b, &p.h);
+    let [mut x, _, sneg, _] = factor.newton(&p, &unit, &zeros_n, &p.b, &p.h, true);
     let mut s: Vec<f64> = sneg.iter().map(|v| -v).collect();
     // The margin program has a strictly feasible point on this line (a margin low enough,
     // or a peak high enough): starting there keeps A x = b and G x + s = h exact
@@ -1159,7 +1170,8 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         into_cones(cones, &mut s);
     }
     let minus_c: Vec<f64> = p.c.iter().map(|v| -v).collect();
-    let [_, mut y, mut z, _] = factor.newton(&p, &unit, &minus_c, &vec![0.0; n_eq], &vec![0.0; m]);
+    let [_, mut y, mut z, _] =
+        factor.newton(&p, &unit, &minus_c, &vec![0.0; n_eq], &vec![0.0; m], true);
     into_cones(cones, &mut z);
 
     let e = identity(cones, m);
@@ -1242,7 +1254,8 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         let by: Vec<f64> = ry.iter().map(|v| -v).collect();
         // Predictor: complementarity target 0 (W dc = −s).
         let bz: Vec<f64> = (0..m).map(|r| -rz[r] + s[r]).collect();
-        let [_, _, dz_a, wdz_a] = factor.newton(&p, &scaling, &bx, &by, &bz);
+        // (The predictor only sets the centring and the second-order term: no refinement.)
+        let [_, _, dz_a, wdz_a] = factor.newton(&p, &scaling, &bx, &by, &bz, false);
         // W⁻¹ ds = −λ − W dz.
         let sds_a: Vec<f64> = (0..m).map(|r| -lambda[r] - wdz_a[r]).collect();
         let mut ds_a = sds_a.clone();
@@ -1267,7 +1280,7 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         let mut wdc = dc.clone();
         scaling.apply(cones, &mut wdc, false);
         let bz: Vec<f64> = (0..m).map(|r| -rz[r] - wdc[r]).collect();
-        let [dx, dy, dz, wdz] = factor.newton(&p, &scaling, &bx, &by, &bz);
+        let [dx, dy, dz, wdz] = factor.newton(&p, &scaling, &bx, &by, &bz, true);
         // ds = W (dc − W dz).
         let mut ds: Vec<f64> = (0..m).map(|r| dc[r] - wdz[r]).collect();
         scaling.apply(cones, &mut ds, false);

@@ -16,10 +16,10 @@ fn corpus() -> Vec<(String, f64)> {
     let mut out = Vec::new();
     let mut rng = XorShift::new(20261217);
     let mixes: [&[usize]; 6] = [&[0], &[1], &[2], &[0, 1], &[1, 2], &[0, 1, 2]];
-    for (round, k) in [2, 3, 4, 5, 6, 7, 8, 12, 16, 32, 64]
-        .into_iter()
-        .enumerate()
-    {
+    let sizes = [
+        2, 3, 4, 5, 6, 7, 8, 12, 16, 32, 64, 2, 3, 4, 4, 5, 6, 8, 10, 24, 128,
+    ];
+    for (round, k) in sizes.into_iter().enumerate() {
         for (m, kinds) in mixes.iter().enumerate() {
             let mut cs = random_contacts(&mut rng, k, kinds);
             // Tiny and large friction now and then.
@@ -166,9 +166,16 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
 #[test]
 fn tmp_iterations() {
     let settings = Settings::default();
-    for (k, kind) in [(4usize, "point-with-friction"), (4, "soft-finger"), (64, "soft-finger"), (1024, "soft-finger")] {
+    for (k, kind) in [
+        (4usize, "point-with-friction"),
+        (4, "soft-finger"),
+        (64, "soft-finger"),
+        (1024, "soft-finger"),
+    ] {
         let mut s = format!("[defaults]\ntype = \"{kind}\"\nmu = 0.5\n");
-        if kind == "soft-finger" { s += "gamma = 0.05\n"; }
+        if kind == "soft-finger" {
+            s += "gamma = 0.05\n";
+        }
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         for i in 0..k {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / k as f64;
@@ -185,7 +192,9 @@ fn tmp_iterations() {
         let map = GraspMap::new(&grasp).unwrap();
         let r = rank(&map, &settings);
         let (d, _) = margin_program(&map, &r, 1.0, DEDICATED);
-        let ours = d.solve_with(&settings.solver, Attempt::Dedicated).expect(kind);
+        let ours = d
+            .solve_with(&settings.solver, Attempt::Dedicated)
+            .expect(kind);
         let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
         let theirs = plain.solve_with(&settings.solver, Attempt::Fast).unwrap();
         let t = std::time::Instant::now();
@@ -203,4 +212,49 @@ fn tmp_iterations() {
             ours.iterations, theirs.iterations
         );
     }
+}
+
+/// The load program (theory §6) on the dedicated solver and on clarabel alone: the same
+/// verdict and the same least peak normal force, for gravity and a twist on random grasps.
+#[test]
+fn loads_agree_with_clarabel_alone() {
+    let settings = Settings::default();
+    let mut clarabel = Settings::default();
+    clarabel.solver.dedicated = false;
+    let mut rng = XorShift::new(6);
+    let (mut held, mut total) = (0, 0);
+    for round in 0..60 {
+        let k = 3 + round % 6;
+        let cs = random_contacts(&mut rng, k, &[[1].as_slice(), &[2], &[0, 1, 2]][round % 3]);
+        let grasp = grasp::input::parse_grasp(&toml(&cs, "", false), &settings).unwrap();
+        let map = GraspMap::new(&grasp).unwrap();
+        let r = rank(&map, &settings);
+        for wrench in [
+            vec![0.0, 0.0, -9.81, 0.0, 0.0, 0.0],
+            vec![1.0, -2.0, 0.5, 0.3, 0.1, -0.2],
+        ] {
+            let load = grasp::model::Load {
+                name: None,
+                wrench,
+                point: None,
+                mass: None,
+            };
+            let limits = vec![None; k];
+            let ours = grasp::loads::least_grip(&map, &r, &load, &limits, &settings).unwrap();
+            let theirs = grasp::loads::least_grip(&map, &r, &load, &limits, &clarabel).unwrap();
+            total += 1;
+            match (ours, theirs) {
+                (Some((a, _)), Some((b, _))) => {
+                    held += 1;
+                    assert!((a - b).abs() <= 1e-7 * b.abs().max(1.0), "{a} against {b}");
+                }
+                (None, None) => {}
+                (a, b) => panic!("verdicts differ: {a:?} against {b:?}"),
+            }
+        }
+    }
+    assert!(
+        held > total / 4,
+        "{held}/{total}: the corpus should hold some loads"
+    );
 }
