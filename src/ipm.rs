@@ -2,14 +2,14 @@
 //! a primal–dual interior-point method with Nesterov–Todd scaling and Mehrotra's
 //! predictor–corrector, written for their shape.
 //!
-//! Both programs have a handful of equality rows (the balance, and the normalisation) however
-//! many contacts there are, every cone row touches one contact's force entries and one shared
-//! variable (the margin s, or the peak normal force t), and the contacts touch nothing else.
-//! So the Newton system, after the cone rows are eliminated, is an arrow: a block of at most
-//! 4 × 4 per contact, bordered by the shared variable's row and column. It is solved in
-//! scaled coordinates (the rows W⁻¹G, never W⁻²), each contact's block by its own Cholesky
-//! factor, the border by its Schur complement, and the equality rows by their
-//! (r + 1) × (r + 1) Schur complement; then refined against the unreduced system.
+//! Both programs have a handful of equality rows (the balance and the normalisation: at most
+//! seven) however many contacts there are; every cone row touches one contact's force entries
+//! and one shared variable (the margin s, or the peak normal force t), and the contacts touch
+//! nothing else. So each contact's block of the Newton system is solved on its own, and what
+//! is left is a system of at most 8 × 8 in the equality multipliers and the shared variable
+//! (see [`Factor`] for how, and why W² rather than W⁻²). Unlike clarabel it has no
+//! homogeneous embedding: it starts the margin program at a strictly feasible point and
+//! detects no infeasibility (an infeasible load simply fails to converge).
 //!
 //! Nothing here decides a verdict. A program it cannot solve to its tolerance (an infeasible
 //! load, a structure it does not know) is a [`Failure`], and the caller falls back to
@@ -77,7 +77,13 @@ impl Problem {
     /// Read a program's rows; `None` if its structure is not the arrow this solver needs.
     fn new(prog: &Program) -> Option<Problem> {
         use clarabel::solver::SupportedConeT::*;
-        let (n, q, cols, b, cones) = prog.parts();
+        let crate::socp::Parts {
+            n,
+            q,
+            cols,
+            b,
+            cones,
+        } = prog.parts();
         if n < 2 {
             return None;
         }
@@ -240,14 +246,16 @@ impl Problem {
                     sq.try_inverse()
                 })
                 .flatten();
-            let (pm, q) = match &inverse {
-                Some(inv) => (inv.transpose() * am, inv * g_shared.fixed_rows::<BLOCK>(0)),
-                None => (Default::default(), V4::zeros()),
-            };
             let split = if inverse.is_some() {
                 None
             } else {
                 split(&my_cones, cs, nv, &gm)
+            };
+            // P_g = Ĝ⁻ᵀ A_gᵀ for a square or split group (Ĝ its square part).
+            let (pm, q) = match (&inverse, &split) {
+                (Some(inv), _) => (inv.transpose() * am, inv * g_shared.fixed_rows::<BLOCK>(0)),
+                (None, Some(sp)) => (sp.inverse.transpose() * am, V4::zeros()),
+                (None, None) => (Default::default(), V4::zeros()),
             };
             data.push(GroupData {
                 nv,
@@ -810,12 +818,17 @@ impl<'a> Factor<'a> {
                 }
                 let schur = nalgebra::Cholesky::new(schur)?;
                 let solve = |r1: &V4, r2: &VR| solve_split(data, sp, &schur, &w2, r1, r2);
-                let mut ex = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::zeros();
+                // The responses to the equality multipliers, all columns at once (r₂ = 0, so
+                // y₀ = P_g): dz_e = S⁻¹ VᵀW'²P, dz_s = P − V dz_e, dx = Ĝ⁻¹ W'² dz_s.
+                let dze = schur.solve(&sp.v.tr_mul(&(w2 * data.p)));
+                let dzs = data.p - sp.v * dze;
+                let ex = sp.inverse * (w2 * dzs);
                 let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
-                for eq in 0..n_eq {
-                    let (x, z) = solve(&data.a.column(eq).into(), &VR::zeros());
-                    ex.set_column(eq, &x);
-                    ez.set_column(eq, &z);
+                for i in 0..nv {
+                    ez.set_row(sp.square[i], &dzs.row(i));
+                }
+                for j in 0..sp.k {
+                    ez.set_row(sp.extra[j], &dze.row(j));
                 }
                 let (fx, fz) = solve(&V4::zeros(), &data.g_shared);
                 let ax = data.a.tr_mul(&ex);
@@ -1025,7 +1038,7 @@ impl<'a> Factor<'a> {
         };
         let (mut err, mut res) = residual(&best);
         for _ in 0..REFINE {
-            if !(err > 1e-13 * size) {
+            if err.is_nan() || err <= 1e-13 * size {
                 break;
             }
             let [ex, ey, ez] = &res;
@@ -1035,7 +1048,7 @@ impl<'a> Factor<'a> {
             next[1].iter_mut().zip(&cy).for_each(|(y, c)| *y += c);
             next[2].iter_mut().zip(&cz).for_each(|(z, c)| *z += c);
             let (e, r) = residual(&next);
-            if !(e < 0.5 * err) {
+            if e.is_nan() || e >= 0.5 * err {
                 break; // refinement no longer helps: keep the best
             }
             (best, err, res) = (next, e, r);
@@ -1139,6 +1152,9 @@ fn into_cones(cones: &[Cone], u: &mut [f64]) {
     }
 }
 
+/// An iterate kept: its worst measure, x, y, z and its iteration.
+type Best = (f64, Vec<f64>, Vec<f64>, Vec<f64>, u32);
+
 /// Solve the program, or say why not (the caller then falls back to clarabel).
 pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Failure> {
     let fail = |status: &str, iterations| Failure {
@@ -1180,9 +1196,9 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
     let mut gx = vec![0.0; m];
     // The best iterate so far, by its worst measure: returned if the iterations stall
     // after reaching clarabel's own tolerance.
-    let mut best: Option<(f64, Vec<f64>, Vec<f64>, Vec<f64>, u32)> = None;
+    let mut best: Option<Best> = None;
     let finish = |x: Vec<f64>, y: &[f64], z: &[f64], iterations| {
-        let mut all = vec![0.0; prog.parts().3.len()];
+        let mut all = vec![0.0; prog.parts().b.len()];
         for (k, &r) in p.eq_rows.iter().enumerate() {
             all[r] = y[k];
         }
@@ -1196,8 +1212,7 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
             iterations,
         }
     };
-    let give_up = |best: Option<(f64, Vec<f64>, Vec<f64>, Vec<f64>, u32)>, why: &str, it| match best
-    {
+    let give_up = |best: Option<Best>, why: &str, it| match best {
         Some((merit, x, y, z, at)) if merit <= settings.tolerance => Ok(finish(x, &y, &z, at)),
         _ => Err(fail(why, it)),
     };
@@ -1294,7 +1309,7 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         // Rounding can still put a point on the boundary: step back until both are inside.
         let mut next = (s.clone(), z.clone());
         loop {
-            if !(alpha > 1e-12) {
+            if alpha.is_nan() || alpha <= 1e-12 {
                 return give_up(best, "stalled", it);
             }
             for r in 0..m {

@@ -26,6 +26,15 @@ pub struct Program {
     cones: Vec<SupportedConeT<f64>>,
 }
 
+/// A program's data: variables, cost, A's columns, b, and the cones in row order.
+pub(crate) struct Parts<'a> {
+    pub n: usize,
+    pub q: &'a [f64],
+    pub cols: &'a [Vec<(usize, f64)>],
+    pub b: &'a [f64],
+    pub cones: &'a [SupportedConeT<f64>],
+}
+
 /// How a solved program ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
@@ -91,17 +100,15 @@ impl Program {
         }
     }
 
-    /// Its data: variables, cost, A's columns, b, and the cones in row order.
-    pub(crate) fn parts(
-        &self,
-    ) -> (
-        usize,
-        &[f64],
-        &[Vec<(usize, f64)>],
-        &[f64],
-        &[SupportedConeT<f64>],
-    ) {
-        (self.n, &self.q, &self.cols, &self.b, &self.cones)
+    /// Its data, for the dedicated solver.
+    pub(crate) fn parts(&self) -> Parts<'_> {
+        Parts {
+            n: self.n,
+            q: &self.q,
+            cols: &self.cols,
+            b: &self.b,
+            cones: &self.cones,
+        }
     }
 
     pub fn set_cost(&mut self, j: usize, c: f64) {

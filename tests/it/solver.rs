@@ -163,57 +163,6 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     assert!(solved * 100 >= total * 97, "{solved}/{total}");
 }
 
-#[test]
-fn tmp_iterations() {
-    let settings = Settings::default();
-    for (k, kind) in [
-        (4usize, "point-with-friction"),
-        (4, "soft-finger"),
-        (64, "soft-finger"),
-        (1024, "soft-finger"),
-    ] {
-        let mut s = format!("[defaults]\ntype = \"{kind}\"\nmu = 0.5\n");
-        if kind == "soft-finger" {
-            s += "gamma = 0.05\n";
-        }
-        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-        for i in 0..k {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / k as f64;
-            let r = (1.0 - z * z).sqrt();
-            let (sn, cs) = (golden * i as f64).sin_cos();
-            let p = [r * cs, r * sn, z];
-            let n = [-p[0] + 0.1 * sn, -p[1] + 0.1 * cs, -p[2]];
-            s += &format!(
-                "[[contact]]\nposition = [{}, {}, {}]\nnormal = [{}, {}, {}]\n",
-                p[0], p[1], p[2], n[0], n[1], n[2]
-            );
-        }
-        let grasp = grasp::input::parse_grasp(&s, &settings).unwrap();
-        let map = GraspMap::new(&grasp).unwrap();
-        let r = rank(&map, &settings);
-        let (d, _) = margin_program(&map, &r, 1.0, DEDICATED);
-        let ours = d
-            .solve_with(&settings.solver, Attempt::Dedicated)
-            .expect(kind);
-        let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
-        let theirs = plain.solve_with(&settings.solver, Attempt::Fast).unwrap();
-        let t = std::time::Instant::now();
-        for _ in 0..20 {
-            let _ = d.solve_with(&settings.solver, Attempt::Dedicated);
-        }
-        let a = t.elapsed() / 20;
-        let t = std::time::Instant::now();
-        for _ in 0..20 {
-            let _ = plain.solve_with(&settings.solver, Attempt::Fast);
-        }
-        let b = t.elapsed() / 20;
-        eprintln!(
-            "k {k}: ours {} iterations {a:?}, clarabel {} {b:?}",
-            ours.iterations, theirs.iterations
-        );
-    }
-}
-
 /// The load program (theory §6) on the dedicated solver and on clarabel alone: the same
 /// verdict and the same least peak normal force, for gravity and a twist on random grasps.
 #[test]
@@ -225,7 +174,7 @@ fn loads_agree_with_clarabel_alone() {
     let (mut held, mut total) = (0, 0);
     for round in 0..60 {
         let k = 3 + round % 6;
-        let cs = random_contacts(&mut rng, k, &[[1].as_slice(), &[2], &[0, 1, 2]][round % 3]);
+        let cs = random_contacts(&mut rng, k, [[1].as_slice(), &[2], &[0, 1, 2]][round % 3]);
         let grasp = grasp::input::parse_grasp(&toml(&cs, "", false), &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
         let r = rank(&map, &settings);
