@@ -652,7 +652,7 @@ fn w2_group(cones: &[Cone], scaling: &Scaling, data: &GroupData, v: &mut [f64]) 
 /// is a system in the equality multipliers and the shared variable, of size n_eq + 1 (at
 /// most 8), equilibrated and solved by LU.
 struct Factor<'a> {
-    groups: Vec<GroupFactor>,
+    groups: Vec<GroupFactor<'a>>,
     lu: nalgebra::LU<f64, nalgebra::Const<{ MAX_EQ + 1 }>, nalgebra::Const<{ MAX_EQ + 1 }>>,
     /// The symmetric scaling of the reduced system (its LU is of diag(b) T diag(b)).
     balance: VT,
@@ -664,11 +664,12 @@ struct Factor<'a> {
 /// A group's factor: nothing to store when G_g is square (its solves are in closed form),
 /// else the LU of its block and its responses to the equality multipliers (one column each)
 /// and to the shared variable.
-enum GroupFactor {
-    Square,
+enum GroupFactor<'a> {
+    Square(&'a M4),
     /// A split group: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
     /// responses as for LU groups.
     Extra {
+        split: &'a Split,
         schur: nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
         ex: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
         ez: nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
@@ -684,7 +685,7 @@ enum GroupFactor {
     },
 }
 
-impl GroupFactor {
+impl GroupFactor<'_> {
     /// (dx, dz) with G_gᵀ dz = r₁ and G_g dx − W² dz = r₂ (LU groups).
     fn solve_lu(
         lu: &nalgebra::LU<f64, nalgebra::Const<KDIM>, nalgebra::Const<KDIM>>,
@@ -774,7 +775,7 @@ fn square_x(inverse: &M4, w2: &M4, r2: &VR, dz: &V4) -> V4 {
 }
 
 impl<'a> Factor<'a> {
-    fn new(p: &Problem, scaling: &'a Scaling) -> Option<Factor<'a>> {
+    fn new(p: &'a Problem, scaling: &'a Scaling) -> Option<Factor<'a>> {
         let n_eq = p.n_eq();
         let mut t = p.t_const;
         let mut groups = Vec::with_capacity(p.data.len());
@@ -785,7 +786,7 @@ impl<'a> Factor<'a> {
             let nr = data.rows.len();
             let (w2, omega) = square_w2(&p.cones, scaling, data);
             w2s.push((w2, omega));
-            if data.inverse.is_some() {
+            if let Some(inverse) = &data.inverse {
                 // −P_gᵀ W² P_g.
                 let wp = w2 * data.p;
                 for e in 0..n_eq {
@@ -800,7 +801,7 @@ impl<'a> Factor<'a> {
                         }
                     }
                 }
-                groups.push(GroupFactor::Square);
+                groups.push(GroupFactor::Square(inverse));
                 continue;
             }
             if let Some(sp) = &data.split {
@@ -843,6 +844,7 @@ impl<'a> Factor<'a> {
                 }
                 t[(n_eq, n_eq)] -= data.g_shared.dot(&fz);
                 groups.push(GroupFactor::Extra {
+                    split: sp,
                     schur,
                     ex,
                     ez,
@@ -954,20 +956,18 @@ impl<'a> Factor<'a> {
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
             let r2 = VR::from_fn(|i, _| data.rows.get(i).map_or(0.0, |&r| bz[r]));
-            let (x, z) = match (gf, &data.inverse) {
-                (GroupFactor::Lu { lu, .. }, _) => GroupFactor::solve_lu(lu, &r1, &r2),
-                (GroupFactor::Extra { schur, .. }, _) => {
-                    let sp = data.split.as_ref().expect("split groups have one");
-                    solve_split(data, sp, schur, &self.w2[g].0, &r1, &r2)
+            let (x, z) = match gf {
+                GroupFactor::Lu { lu, .. } => GroupFactor::solve_lu(lu, &r1, &r2),
+                GroupFactor::Extra { split, schur, .. } => {
+                    solve_split(data, split, schur, &self.w2[g].0, &r1, &r2)
                 }
-                (GroupFactor::Square, Some(inverse)) => {
+                GroupFactor::Square(inverse) => {
                     let dz = inverse.tr_mul(&r1);
                     let x = square_x(inverse, &self.w2[g].0, &r2, &dz);
                     let mut z = VR::zeros();
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz);
                     (x, z)
                 }
-                (GroupFactor::Square, None) => unreachable!("square groups have an inverse"),
             };
             let ax = data.a.tr_mul(&x);
             for eq in 0..n_eq {
@@ -988,12 +988,12 @@ impl<'a> Factor<'a> {
         let mut dx = vec![0.0; p.n];
         let mut dz = vec![0.0; p.g.len()];
         for (g, ((gf, data), (x, z, r2))) in self.groups.iter().zip(&p.data).zip(own).enumerate() {
-            let (x, z) = match (gf, &data.inverse) {
-                (GroupFactor::Lu { ex, ez, fx, fz, .. }, _)
-                | (GroupFactor::Extra { ex, ez, fx, fz, .. }, _) => {
+            let (x, z) = match gf {
+                GroupFactor::Lu { ex, ez, fx, fz, .. }
+                | GroupFactor::Extra { ex, ez, fx, fz, .. } => {
                     (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
                 }
-                (GroupFactor::Square, Some(inverse)) => {
+                GroupFactor::Square(inverse) => {
                     let dz4 = z.fixed_rows::<BLOCK>(0) - data.p * dy_t;
                     let r2 = r2 - data.g_shared * dshared;
                     let x = square_x(inverse, &self.w2[g].0, &r2, &dz4);
@@ -1001,7 +1001,6 @@ impl<'a> Factor<'a> {
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz4);
                     (x, z)
                 }
-                (GroupFactor::Square, None) => unreachable!("square groups have an inverse"),
             };
             let vars = &p.groups[g];
             for v in 0..data.nv {
