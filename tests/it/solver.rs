@@ -4,7 +4,7 @@
 
 use crate::common::*;
 use clarabel::solver::{DefaultSettingsBuilder, IPSolver, SolverStatus};
-use grasp::closure::margin_program;
+use grasp::closure::{margin_program, Verdict};
 use grasp::grasp_map::{rank, GraspMap};
 use grasp::program::{Formulation, DEDICATED};
 use grasp::settings::SolverSettings;
@@ -206,4 +206,50 @@ fn loads_agree_with_clarabel_alone() {
         held > total / 4,
         "{held}/{total}: the corpus should hold some loads"
     );
+}
+
+/// Every example in `grasps/`, with quality and friction headroom, the dedicated solver on
+/// and off: the same rank, verdict, reason and load verdicts, margins within 1e-8.
+#[test]
+fn the_examples_give_the_same_answers_with_clarabel_alone() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("grasps");
+    let mut on = with_quality();
+    on.friction = true;
+    let mut off = on.clone();
+    off.settings.solver.dedicated = false;
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 10);
+    for file in files {
+        let bytes = std::fs::read(&file).unwrap();
+        let grasp = grasp::load_at(&bytes, &on.settings, file.parent()).unwrap();
+        let a = grasp::analyze(&grasp, &on).unwrap();
+        let b = grasp::analyze(&grasp, &off).unwrap();
+        let name = file.display();
+        assert_eq!(a.rank.rank, b.rank.rank, "{name}");
+        let reason = |v: &Verdict| match v {
+            Verdict::Closed { .. } => None,
+            Verdict::Open { reason, .. } => Some(*reason),
+        };
+        assert_eq!(
+            reason(&a.closure.verdict),
+            reason(&b.closure.verdict),
+            "{name}"
+        );
+        assert_eq!(
+            a.closure.force_closure(),
+            b.closure.force_closure(),
+            "{name}"
+        );
+        match (a.closure.margin, b.closure.margin) {
+            (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-8, "{name}: {x} against {y}"),
+            (x, y) => assert_eq!(x, y, "{name}"),
+        }
+        let holds = |h: &[grasp::loads::Hold]| h.iter().map(|h| h.reason()).collect::<Vec<_>>();
+        assert_eq!(holds(&a.loads), holds(&b.loads), "{name}");
+    }
 }
