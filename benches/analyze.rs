@@ -136,11 +136,6 @@ fn loads(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("least_grip", k), |b| {
             b.iter(|| grasp::loads::least_grip(&map, &r, black_box(&load), &limits, &settings))
         });
-        let mut clarabel = settings.clone();
-        clarabel.solver.dedicated = false;
-        g.bench_function(BenchmarkId::new("least_grip_clarabel_only", k), |b| {
-            b.iter(|| grasp::loads::least_grip(&map, &r, black_box(&load), &limits, &clarabel))
-        });
     }
     g.finish();
 }

@@ -12,7 +12,7 @@ use crate::grasp_map::{GraspMap, Rank};
 use crate::model::{Grasp, Load};
 use crate::program::{Formulation, Variables, STAGES};
 use crate::settings::Settings;
-use crate::socp::{Failure, Program, Status};
+use crate::socp::{Attempt, Failure, Program, Status};
 use crate::vector;
 
 /// Why a load is not held.
@@ -110,6 +110,36 @@ fn hold(
 /// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit, for
 /// the unit load; the answer (peak, forces in file units) is scaled back and checked.
 /// `None`: infeasible.
+/// The load program of theory §6 for the unit load `unit` (intrinsic, |unit| = 1; the
+/// load's size `size` scales the limits alike): minimise t subject to G_c f = −unit, f in
+/// the cones, every normal force ≤ t and ≤ its limit. `None` when the orthonormal balance
+/// rows show `unit` off G_c's range (no contact forces balance it: a verdict).
+pub fn load_program(
+    map: &GraspMap,
+    rank: &Rank,
+    unit: &[f64],
+    limits: &[Option<f64>],
+    size: f64,
+    formulation: Formulation,
+) -> Option<Program> {
+    let m = map.columns();
+    let t = m;
+    let vars = Variables::new(map, rank, formulation);
+    let mut prog = Program::new(m + 1);
+    prog.set_cost(t, 1.0);
+    let rhs: Vec<f64> = unit.iter().map(|x| -x).collect();
+    vars.balance(&mut prog, map, &rhs)?;
+    vars.cones(&mut prog, map, None);
+    for (i, limit) in limits.iter().enumerate() {
+        let n = map.normal_column(i);
+        prog.nonneg([(t, 1.0), (n, -1.0)], 0.0);
+        if let Some(limit) = limit {
+            prog.nonneg([(n, -1.0)], limit / size);
+        }
+    }
+    Some(prog)
+}
+
 pub fn least_grip(
     map: &GraspMap,
     rank: &Rank,
@@ -124,31 +154,20 @@ pub fn least_grip(
     if size == 0.0 {
         return Ok(Some((0.0, vec![0.0; m])));
     }
-    let unit = w_c / size;
-    let t = m;
+    let unit: Vec<f64> = (w_c / size).iter().copied().collect();
     let build = |formulation| {
-        let vars = Variables::new(map, rank, formulation);
-        let mut prog = Program::new(m + 1);
-        prog.set_cost(t, 1.0);
-        let rhs: Vec<f64> = unit.iter().map(|x| -x).collect();
-        // Off G_c's range, no contact forces balance the load: that is a verdict.
-        vars.balance(&mut prog, map, &rhs)?;
-        vars.cones(&mut prog, map, None);
-        for (i, limit) in limits.iter().enumerate() {
-            let n = map.normal_column(i);
-            prog.nonneg([(t, 1.0), (n, -1.0)], 0.0);
-            if let Some(limit) = limit {
-                prog.nonneg([(n, -1.0)], limit / size);
-            }
-        }
-        Some((vars, prog))
+        let prog = load_program(map, rank, &unit, limits, size, formulation)?;
+        Some((Variables::new(map, rank, formulation), prog))
     };
     let mut problem = Failure {
         status: "no attempt".into(),
         iterations: 0,
     };
     let mut built: Vec<(Formulation, (Variables, Program))> = Vec::new();
-    for (formulation, attempt) in STAGES {
+    // The dedicated solver solves this program too (tests/it/solver.rs), but starts it
+    // infeasible and took more iterations than clarabel: slower at k = 4 (README, "Speed"),
+    // so loads go to clarabel first.
+    for (formulation, attempt) in STAGES.into_iter().filter(|(_, a)| *a != Attempt::Dedicated) {
         if !built.iter().any(|(f, _)| *f == formulation) {
             let Some(b) = build(formulation) else {
                 return Ok(None);

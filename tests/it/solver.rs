@@ -6,6 +6,7 @@ use crate::common::*;
 use clarabel::solver::{DefaultSettingsBuilder, IPSolver, SolverStatus};
 use grasp::closure::{margin_program, Verdict};
 use grasp::grasp_map::{rank, GraspMap};
+use grasp::loads::load_program;
 use grasp::program::{Formulation, DEDICATED};
 use grasp::settings::SolverSettings;
 use grasp::socp::{Attempt, Status};
@@ -163,48 +164,61 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     assert!(solved * 100 >= total * 97, "{solved}/{total}");
 }
 
-/// The load program (theory §6) on the dedicated solver and on clarabel alone: the same
-/// verdict and the same least peak normal force, for gravity and a twist on random grasps.
+/// The load program (theory §6) on the dedicated solver and on clarabel: the same least
+/// peak normal force for gravity and a twist on random grasps, and the dedicated solver
+/// never "solves" one clarabel finds infeasible. (Loads go to clarabel first; the dedicated
+/// solver is checked on their program here.)
 #[test]
-fn loads_agree_with_clarabel_alone() {
+fn the_load_program_agrees_with_clarabel() {
     let settings = Settings::default();
-    let mut clarabel = Settings::default();
-    clarabel.solver.dedicated = false;
     let mut rng = XorShift::new(6);
-    let (mut held, mut total) = (0, 0);
+    let (mut solved, mut feasible) = (0, 0);
     for round in 0..60 {
         let k = 3 + round % 6;
         let cs = random_contacts(&mut rng, k, [[1].as_slice(), &[2], &[0, 1, 2]][round % 3]);
         let grasp = grasp::input::parse_grasp(&toml(&cs, "", false), &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
         let r = rank(&map, &settings);
+        let m = map.columns();
         for wrench in [
             vec![0.0, 0.0, -9.81, 0.0, 0.0, 0.0],
             vec![1.0, -2.0, 0.5, 0.3, 0.1, -0.2],
         ] {
-            let load = grasp::model::Load {
-                name: None,
-                wrench,
-                point: None,
-                mass: None,
+            let w = map.intrinsic_wrench(&wrench, None);
+            let size = w.norm();
+            let unit: Vec<f64> = w.iter().map(|x| x / size).collect();
+            let limits: Vec<Option<f64>> =
+                (0..k).map(|i| (i % 2 == 0).then_some(3.0 * size)).collect();
+            let (Some(ours), Some(theirs)) = (
+                load_program(&map, &r, &unit, &limits, size, DEDICATED),
+                load_program(&map, &r, &unit, &limits, size, Formulation::PLAIN),
+            ) else {
+                continue;
             };
-            let limits = vec![None; k];
-            let ours = grasp::loads::least_grip(&map, &r, &load, &limits, &settings).unwrap();
-            let theirs = grasp::loads::least_grip(&map, &r, &load, &limits, &clarabel).unwrap();
-            total += 1;
-            match (ours, theirs) {
-                (Some((a, _)), Some((b, _))) => {
-                    held += 1;
-                    assert!((a - b).abs() <= 1e-7 * b.abs().max(1.0), "{a} against {b}");
+            let theirs = theirs.solve(&settings.solver).expect("clarabel decides");
+            let ours = ours.solve_with(&settings.solver, Attempt::Dedicated);
+            match (theirs.status, ours) {
+                (Status::Solved, Ok(ours)) => {
+                    feasible += 1;
+                    solved += 1;
+                    let (a, b) = (ours.x[m], theirs.x[m]);
+                    assert!((a - b).abs() <= 1e-8 * b.abs().max(1.0), "{a} against {b}");
                 }
-                (None, None) => {}
-                (a, b) => panic!("verdicts differ: {a:?} against {b:?}"),
+                (Status::Solved, Err(_)) => feasible += 1,
+                (Status::Infeasible, Ok(ours)) => {
+                    panic!(
+                        "the dedicated solver solved an infeasible load: {:?}",
+                        ours.x
+                    )
+                }
+                (Status::Infeasible, Err(_)) => {}
             }
         }
     }
+    eprintln!("load programs: the dedicated solver solved {solved} of {feasible} feasible");
     assert!(
-        held > total / 4,
-        "{held}/{total}: the corpus should hold some loads"
+        feasible > 20 && solved * 10 >= feasible * 9,
+        "{solved}/{feasible}"
     );
 }
 
