@@ -21,7 +21,7 @@ use crate::socp::{Failure, Program, Solution, Status};
 /// The largest number of force entries one contact has (a soft finger's four).
 const BLOCK: usize = 4;
 
-/// Iterations before giving up (the programs converge in 10–30).
+/// Iterations before giving up (the programs here converge in 7–20).
 const MAX_ITER: u32 = 80;
 
 /// Refinement steps of each Newton solve (each only while it halves the residual).
@@ -321,7 +321,7 @@ impl Problem {
         }
     }
 
-    /// out += Gᵀ z (with rows `g`, the problem's own or scaled ones).
+    /// out += Gᵀ z, for rows `g` laid out as the problem's.
     fn gt_times_add(&self, g: &[[f64; BLOCK + 1]], z: &[f64], out: &mut [f64]) {
         let shared = self.shared();
         for (r, row) in g.iter().enumerate() {
@@ -645,12 +645,14 @@ fn w2_group(cones: &[Cone], scaling: &Scaling, data: &GroupData, v: &mut [f64]) 
 /// The Newton system's factorisation at one scaling.
 ///
 /// Each contact's block of the system, [0 G_gᵀ; G_g −W_g²] over its force entries and its
-/// cone rows, is solved on its own: in closed form when G_g is square (dz = G_g⁻ᵀ r₁,
-/// dx = G_g⁻¹ (r₂ + W² dz): W², the only ill-conditioned factor, is applied and never
-/// inverted), else by a dense LU of at most 12 × 12. Eliminating the cone rows through W⁻²
-/// instead (the normal equations) loses the digits the last iterations need. What remains
-/// is a system in the equality multipliers and the shared variable, of size n_eq + 1 (at
-/// most 8), equilibrated and solved by LU.
+/// cone rows, is solved on its own. When G_g is square, in closed form: dz = G_g⁻ᵀ r₁,
+/// dx = G_g⁻¹ (r₂ + W² dz), so W², the only ill-conditioned factor, is applied and never
+/// inverted. When G_g is square but for a few non-negative rows (a soft finger, a load's
+/// rows), the extra rows go through a small Schur complement VᵀW²V + Ω², a sum of positive
+/// terms. Anything else goes through a dense LU of at most 12 × 12. Eliminating the cone rows
+/// through W⁻² instead (the normal equations) loses the digits the last iterations need.
+/// What remains is a system in the equality multipliers and the shared variable, of size
+/// n_eq + 1 (at most 8), equilibrated and solved by LU.
 struct Factor<'a> {
     groups: Vec<GroupFactor<'a>>,
     lu: nalgebra::LU<f64, nalgebra::Const<{ MAX_EQ + 1 }>, nalgebra::Const<{ MAX_EQ + 1 }>>,
@@ -661,9 +663,9 @@ struct Factor<'a> {
     scaling: &'a Scaling,
 }
 
-/// A group's factor: nothing to store when G_g is square (its solves are in closed form),
-/// else the LU of its block and its responses to the equality multipliers (one column each)
-/// and to the shared variable.
+/// A group's factor: only G_g⁻¹ when G_g is square (its solves are in closed form), else
+/// what its solves need and its responses to the equality multipliers (one column each) and
+/// to the shared variable.
 enum GroupFactor<'a> {
     Square(&'a M4),
     /// A split group: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
