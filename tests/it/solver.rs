@@ -267,3 +267,66 @@ fn the_examples_give_the_same_answers_with_clarabel_alone() {
         assert_eq!(holds(&a.loads), holds(&b.loads), "{name}");
     }
 }
+
+/// 800 random grasps (every contact type, 2–12 contacts, the plane, lengths 1e-6 … 1e6,
+/// origins up to 1e4 sizes away): the dedicated solver on and off give the same verdicts and
+/// margins within 1e-8.
+#[test]
+fn verdicts_at_every_scale_match_clarabel_alone() {
+    let mut on = options();
+    on.friction = false;
+    let mut off = on.clone();
+    off.settings.solver.dedicated = false;
+    let mut rng = XorShift::new(99);
+    let (mut n, mut closed, mut worst) = (0, 0, 0.0_f64);
+    for trial in 0..800 {
+        let k = 2 + trial % 11;
+        let mut cs = random_contacts(
+            &mut rng,
+            k,
+            [[0usize, 1, 2].as_slice(), &[1], &[2], &[0]][trial % 4],
+        );
+        let scale = [1e-6, 1e-3, 1.0, 1e3, 1e6][trial % 5];
+        let far = [0.0, 10.0, 1e4][trial % 3];
+        for c in &mut cs {
+            for v in &mut c.p {
+                *v = (*v + far) * scale;
+            }
+            c.gamma *= scale;
+        }
+        let header = if trial % 7 == 0 {
+            "space = \"planar\"\n"
+        } else {
+            ""
+        };
+        if header.contains("planar") {
+            cs.iter_mut().for_each(|c| c.kind = c.kind.min(1));
+        }
+        let text = toml(&cs, header, false);
+        let Ok(grasp) = grasp::load(text.as_bytes(), &on.settings) else {
+            continue;
+        };
+        let (a, b) = (grasp::analyze(&grasp, &on), grasp::analyze(&grasp, &off));
+        let (Ok(a), Ok(b)) = (a, b) else {
+            panic!("solver error on {text}")
+        };
+        n += 1;
+        assert_eq!(
+            a.closure.force_closure(),
+            b.closure.force_closure(),
+            "{text}"
+        );
+        if a.closure.force_closure() {
+            closed += 1;
+        }
+        match (a.closure.margin, b.closure.margin) {
+            (Some(x), Some(y)) => {
+                worst = worst.max((x - y).abs());
+                assert!((x - y).abs() <= 1e-8, "{x} {y} {text}");
+            }
+            (x, y) => assert_eq!(x, y),
+        }
+    }
+    eprintln!("scan: {n} grasps, {closed} closed, worst margin difference {worst:e}");
+    assert!(n > 700 && closed > 100, "{n} grasps, {closed} closed");
+}
