@@ -771,6 +771,29 @@ fn solve_split(
     (dx, dz)
 }
 
+/// A block's share of the reduced system, from its responses: A dx and the shared row gᵀ dz.
+fn subtract_responses(
+    t: &mut nalgebra::SMatrix<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>,
+    data: &GroupData,
+    n_eq: usize,
+    ex: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+    ez: &nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
+    fx: &V4,
+    fz: &VR,
+) {
+    let ax = data.a.tr_mul(ex);
+    let af = data.a.tr_mul(fx);
+    let gz = data.g_shared.tr_mul(ez);
+    for eq in 0..n_eq {
+        for eq2 in 0..n_eq {
+            t[(eq, eq2)] -= ax[(eq, eq2)];
+        }
+        t[(eq, n_eq)] -= af[eq];
+        t[(n_eq, eq)] -= gz[eq];
+    }
+    t[(n_eq, n_eq)] -= data.g_shared.dot(fz);
+}
+
 /// dx = G_g⁻¹ (r₂ + W² dz) for a square group.
 fn square_x(inverse: &M4, w2: &M4, r2: &VR, dz: &V4) -> V4 {
     inverse * (r2.fixed_rows::<BLOCK>(0) + w2 * dz)
@@ -834,17 +857,7 @@ impl<'a> Factor<'a> {
                     ez.set_row(sp.extra[j], &dze.row(j));
                 }
                 let (fx, fz) = solve(&V4::zeros(), &data.g_shared);
-                let ax = data.a.tr_mul(&ex);
-                let af = data.a.tr_mul(&fx);
-                let gz = data.g_shared.tr_mul(&ez);
-                for eq in 0..n_eq {
-                    for eq2 in 0..n_eq {
-                        t[(eq, eq2)] -= ax[(eq, eq2)];
-                    }
-                    t[(eq, n_eq)] -= af[eq];
-                    t[(n_eq, eq)] -= gz[eq];
-                }
-                t[(n_eq, n_eq)] -= data.g_shared.dot(&fz);
+                subtract_responses(&mut t, data, n_eq, &ex, &ez, &fx, &fz);
                 groups.push(GroupFactor::Extra {
                     split: sp,
                     schur,
@@ -893,18 +906,7 @@ impl<'a> Factor<'a> {
                 ez.set_column(eq, &z);
             }
             let (fx, fz) = GroupFactor::solve_lu(&lu, &V4::zeros(), &data.g_shared);
-            // The reduced system's terms: A dx and the shared row gᵀ dz, through the block.
-            let ax = data.a.tr_mul(&ex);
-            let af = data.a.tr_mul(&fx);
-            let gz = data.g_shared.tr_mul(&ez);
-            for eq in 0..n_eq {
-                for eq2 in 0..n_eq {
-                    t[(eq, eq2)] -= ax[(eq, eq2)];
-                }
-                t[(eq, n_eq)] -= af[eq];
-                t[(n_eq, eq)] -= gz[eq];
-            }
-            t[(n_eq, n_eq)] -= data.g_shared.dot(&fz);
+            subtract_responses(&mut t, data, n_eq, &ex, &ez, &fx, &fz);
             groups.push(GroupFactor::Lu {
                 lu: Box::new(lu),
                 ex,
