@@ -249,7 +249,8 @@ impl Problem {
             let split = if inverse.is_some() {
                 None
             } else {
-                split(&my_cones, cs, nv, &gm)
+                // A block neither square nor split is not the programs' shape.
+                Some(split(&my_cones, cs, nv, &gm)?)
             };
             // P_g = Ĝ⁻ᵀ A_gᵀ for a square or split group (Ĝ its square part).
             let (pm, q) = match (&inverse, &split) {
@@ -261,7 +262,6 @@ impl Problem {
                 nv,
                 rows,
                 cones: cs.clone(),
-                g: gm,
                 g_shared,
                 a: am,
                 inverse,
@@ -527,12 +527,9 @@ fn max_step(cones: &[Cone], u: &[f64], du: &[f64], cap: f64) -> f64 {
 const MAX_EQ: usize = 7;
 /// Cone rows one group may have (a soft finger's 5, a load's contact up to 7).
 const MAX_ROWS: usize = 8;
-/// A group's block of the Newton system: its entries, then its cone rows.
-const KDIM: usize = BLOCK + MAX_ROWS;
 
 type V4 = nalgebra::SVector<f64, BLOCK>;
 type VR = nalgebra::SVector<f64, MAX_ROWS>;
-type VK = nalgebra::SVector<f64, KDIM>;
 type VT = nalgebra::SVector<f64, { MAX_EQ + 1 }>;
 
 /// What a group's block needs that does not change between iterations.
@@ -542,8 +539,7 @@ struct GroupData {
     /// Its cone rows (in cone order) and its cones.
     rows: Vec<usize>,
     cones: Vec<usize>,
-    /// G_g (its rows over its entries), and the shared variable's column of its rows.
-    g: nalgebra::SMatrix<f64, MAX_ROWS, BLOCK>,
+    /// The shared variable's column of its rows.
     g_shared: VR,
     /// A over its entries, transposed (entry × equality row).
     a: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
@@ -649,7 +645,7 @@ fn w2_group(cones: &[Cone], scaling: &Scaling, data: &GroupData, v: &mut [f64]) 
 /// dx = G_g⁻¹ (r₂ + W² dz), so W², the only ill-conditioned factor, is applied and never
 /// inverted. When G_g is square but for a few non-negative rows (a soft finger, a load's
 /// rows), the extra rows go through a small Schur complement VᵀW²V + Ω², a sum of positive
-/// terms. Anything else goes through a dense LU of at most 12 × 12. Eliminating the cone rows
+/// terms. Other shapes are not taken (the programs have none). Eliminating the cone rows
 /// through W⁻² instead (the normal equations) loses the digits the last iterations need.
 /// What remains is a system in the equality multipliers and the shared variable, of size
 /// n_eq + 1 (at most 8), equilibrated and solved by LU.
@@ -663,13 +659,16 @@ struct Factor<'a> {
     scaling: &'a Scaling,
 }
 
-/// A group's factor: only G_g⁻¹ when G_g is square (its solves are in closed form), else
-/// what its solves need and its responses to the equality multipliers (one column each) and
-/// to the shared variable.
+/// A group's factor: only G_g⁻¹ when G_g is square (its solves are in closed form); for a
+/// split group, its Schur complement's factor and its responses to the equality multipliers
+/// (one column each) and to the shared variable.
+// Kept inline, not boxed: a solve walks them all once per Newton step, and a box per split
+// group per iteration would cost more than the padding of the square ones.
+#[allow(clippy::large_enum_variant)]
 enum GroupFactor<'a> {
     Square(&'a M4),
     /// A split group: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
-    /// responses as for LU groups.
+    /// responses.
     Extra {
         split: &'a Split,
         schur: nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
@@ -678,31 +677,6 @@ enum GroupFactor<'a> {
         fx: V4,
         fz: VR,
     },
-    Lu {
-        lu: Box<nalgebra::LU<f64, nalgebra::Const<KDIM>, nalgebra::Const<KDIM>>>,
-        ex: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
-        ez: nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
-        fx: V4,
-        fz: VR,
-    },
-}
-
-impl GroupFactor<'_> {
-    /// (dx, dz) with G_gᵀ dz = r₁ and G_g dx − W² dz = r₂ (LU groups).
-    fn solve_lu(
-        lu: &nalgebra::LU<f64, nalgebra::Const<KDIM>, nalgebra::Const<KDIM>>,
-        r1: &V4,
-        r2: &VR,
-    ) -> (V4, VR) {
-        let mut r = VK::zeros();
-        r.fixed_rows_mut::<BLOCK>(0).copy_from(r1);
-        r.fixed_rows_mut::<MAX_ROWS>(BLOCK).copy_from(r2);
-        lu.solve_mut(&mut r);
-        (
-            r.fixed_rows::<BLOCK>(0).into(),
-            r.fixed_rows::<MAX_ROWS>(BLOCK).into(),
-        )
-    }
 }
 
 /// W² over a group's square part (its rows in order for a square group, `Split::square`
@@ -805,10 +779,8 @@ impl<'a> Factor<'a> {
         let mut t = p.t_const;
         let mut groups = Vec::with_capacity(p.data.len());
         let mut w2s = Vec::with_capacity(p.data.len());
-        let mut column = [0.0; MAX_ROWS];
         for data in &p.data {
             let nv = data.nv;
-            let nr = data.rows.len();
             let (w2, omega) = square_w2(&p.cones, scaling, data);
             w2s.push((w2, omega));
             if let Some(inverse) = &data.inverse {
@@ -868,52 +840,8 @@ impl<'a> Factor<'a> {
                 });
                 continue;
             }
-            // −W² over the group's rows, column by column.
-            let mut k = nalgebra::SMatrix::<f64, KDIM, KDIM>::zeros();
-            for j in 0..nr {
-                let col = &mut column[..nr];
-                col.iter_mut().for_each(|v| *v = 0.0);
-                col[j] = 1.0;
-                w2_group(&p.cones, scaling, data, col);
-                for i in 0..nr {
-                    k[(BLOCK + i, BLOCK + j)] = -col[i];
-                }
-            }
-            for i in 0..nr {
-                for v in 0..nv {
-                    k[(BLOCK + i, v)] = data.g[(i, v)];
-                    k[(v, BLOCK + i)] = data.g[(i, v)];
-                }
-            }
-            for v in nv..BLOCK {
-                k[(v, v)] = 1.0;
-            }
-            for i in nr..MAX_ROWS {
-                k[(BLOCK + i, BLOCK + i)] = 1.0;
-            }
-            if !k.iter().all(|v| v.is_finite()) {
-                return None;
-            }
-            let lu = k.lu();
-            if !lu.is_invertible() {
-                return None;
-            }
-            let mut ex = nalgebra::SMatrix::<f64, BLOCK, MAX_EQ>::zeros();
-            let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
-            for eq in 0..n_eq {
-                let (x, z) = GroupFactor::solve_lu(&lu, &data.a.column(eq).into(), &VR::zeros());
-                ex.set_column(eq, &x);
-                ez.set_column(eq, &z);
-            }
-            let (fx, fz) = GroupFactor::solve_lu(&lu, &V4::zeros(), &data.g_shared);
-            subtract_responses(&mut t, data, n_eq, &ex, &ez, &fx, &fz);
-            groups.push(GroupFactor::Lu {
-                lu: Box::new(lu),
-                ex,
-                ez,
-                fx,
-                fz,
-            });
+            // Neither square nor split: Problem::new refuses such groups.
+            return None;
         }
         if !t.iter().all(|v| v.is_finite()) {
             return None;
@@ -961,7 +889,6 @@ impl<'a> Factor<'a> {
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
             let r2 = VR::from_fn(|i, _| data.rows.get(i).map_or(0.0, |&r| bz[r]));
             let (x, z) = match gf {
-                GroupFactor::Lu { lu, .. } => GroupFactor::solve_lu(lu, &r1, &r2),
                 GroupFactor::Extra { split, schur, .. } => {
                     solve_split(data, split, schur, &self.w2[g].0, &r1, &r2)
                 }
@@ -993,8 +920,7 @@ impl<'a> Factor<'a> {
         let mut dz = vec![0.0; p.g.len()];
         for (g, ((gf, data), (x, z, r2))) in self.groups.iter().zip(&p.data).zip(own).enumerate() {
             let (x, z) = match gf {
-                GroupFactor::Lu { ex, ez, fx, fz, .. }
-                | GroupFactor::Extra { ex, ez, fx, fz, .. } => {
+                GroupFactor::Extra { ex, ez, fx, fz, .. } => {
                     (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
                 }
                 GroupFactor::Square(inverse) => {
