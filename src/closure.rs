@@ -4,7 +4,7 @@
 use crate::certificate;
 use crate::error::{Program as Which, SolverError};
 use crate::grasp_map::{GraspMap, Rank};
-use crate::program::{self, Formulation, Margin, Variables, STAGES};
+use crate::program::{self, Formulation, Margin, Variables};
 use crate::settings::Settings;
 use crate::socp::{Attempt, Failure, Program, Solution, Status};
 
@@ -122,7 +122,7 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     let mut programs: Vec<((bool, Formulation), Program)> = Vec::new();
     let stages = [false, true]
         .into_iter()
-        .flat_map(|exact| STAGES.map(|stage| (exact, stage)));
+        .flat_map(|exact| program::stages_for(&settings.solver).map(move |stage| (exact, stage)));
     for (exact, stage) in stages {
         let (formulation, attempt) = stage;
         if (!exact && skip_reported) || (exact && !weighted) {
@@ -306,7 +306,7 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
     }
     let mut last = None;
     let mut programs: Vec<(Formulation, Program)> = Vec::new();
-    for stage in STAGES {
+    for stage in program::stages_for(&settings.solver) {
         let (formulation, attempt) = stage;
         if !programs.iter().any(|(f, _)| *f == formulation) {
             programs.push((formulation, margin_program(map, rank, 1.0, formulation).0));

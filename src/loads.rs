@@ -107,21 +107,18 @@ fn hold(
     })
 }
 
-/// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit, for
-/// the unit load; the answer (peak, forces in file units) is scaled back and checked.
-/// `None`: infeasible.
 /// The load program of theory §6 for the unit load `unit` (intrinsic, |unit| = 1; the
 /// load's size `size` scales the limits alike): minimise t subject to G_c f = −unit, f in
 /// the cones, every normal force ≤ t and ≤ its limit. `None` when the orthonormal balance
 /// rows show `unit` off G_c's range (no contact forces balance it: a verdict).
-pub fn load_program(
+pub fn load_program<'a>(
     map: &GraspMap,
-    rank: &Rank,
+    rank: &'a Rank,
     unit: &[f64],
     limits: &[Option<f64>],
     size: f64,
     formulation: Formulation,
-) -> Option<Program> {
+) -> Option<(Variables<'a>, Program)> {
     let m = map.columns();
     let t = m;
     let vars = Variables::new(map, rank, formulation);
@@ -137,9 +134,12 @@ pub fn load_program(
             prog.nonneg([(n, -1.0)], limit / size);
         }
     }
-    Some(prog)
+    Some((vars, prog))
 }
 
+/// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit, for
+/// the unit load; the answer (peak, forces in file units) is scaled back and checked.
+/// `None`: infeasible.
 pub fn least_grip(
     map: &GraspMap,
     rank: &Rank,
@@ -155,10 +155,7 @@ pub fn least_grip(
         return Ok(Some((0.0, vec![0.0; m])));
     }
     let unit: Vec<f64> = (w_c / size).iter().copied().collect();
-    let build = |formulation| {
-        let prog = load_program(map, rank, &unit, limits, size, formulation)?;
-        Some((Variables::new(map, rank, formulation), prog))
-    };
+    let build = |formulation| load_program(map, rank, &unit, limits, size, formulation);
     let mut problem = Failure {
         status: "no attempt".into(),
         iterations: 0,

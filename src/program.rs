@@ -68,6 +68,17 @@ const fn stages() -> [(Formulation, Attempt); 17] {
 /// then each formulation down clarabel's ladder, the plain one first.
 pub const STAGES: [(Formulation, Attempt); 17] = stages();
 
+/// The stages to try with these settings: [`STAGES`], less the dedicated solver when it is
+/// off (so that no program is built for it).
+pub fn stages_for(
+    solver: &crate::settings::SolverSettings,
+) -> impl Iterator<Item = (Formulation, Attempt)> {
+    let dedicated = solver.dedicated;
+    STAGES
+        .into_iter()
+        .filter(move |(_, a)| dedicated || *a != Attempt::Dedicated)
+}
+
 /// Whether this is the last of [`STAGES`].
 pub fn is_last(stage: (Formulation, Attempt)) -> bool {
     stage == STAGES[STAGES.len() - 1]

@@ -189,7 +189,7 @@ fn the_load_program_agrees_with_clarabel() {
             let unit: Vec<f64> = w.iter().map(|x| x / size).collect();
             let limits: Vec<Option<f64>> =
                 (0..k).map(|i| (i % 2 == 0).then_some(3.0 * size)).collect();
-            let (Some(ours), Some(theirs)) = (
+            let (Some((_, ours)), Some((_, theirs))) = (
                 load_program(&map, &r, &unit, &limits, size, DEDICATED),
                 load_program(&map, &r, &unit, &limits, size, Formulation::PLAIN),
             ) else {
