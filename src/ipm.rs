@@ -335,8 +335,10 @@ impl Problem {
         }
     }
 
-    fn a_times(&self, x: &[f64]) -> Vec<f64> {
-        self.a.chunks_exact(self.n).map(|row| dot(row, x)).collect()
+    fn a_times(&self, x: &[f64], out: &mut [f64]) {
+        for (o, row) in out.iter_mut().zip(self.a.chunks_exact(self.n)) {
+            *o = dot(row, x);
+        }
     }
 
     fn at_times_add(&self, y: &[f64], out: &mut [f64]) {
@@ -387,34 +389,36 @@ fn norm2(v: &[f64]) -> f64 {
 }
 
 impl Scaling {
-    fn new(cones: &[Cone], s: &[f64], z: &[f64]) -> Option<Scaling> {
-        let mut eta = Vec::with_capacity(cones.len());
-        let mut wbar = vec![0.0; s.len()];
+    /// The scaling at (s, z), in place; false if either has left the cones' interior.
+    fn update(&mut self, cones: &[Cone], s: &[f64], z: &[f64]) -> bool {
+        self.eta.clear();
+        self.wbar.clear();
+        self.wbar.resize(s.len(), 0.0);
         for cone in cones {
             let r = cone.start..cone.start + cone.dim;
             let (s, z) = (&s[r.clone()], &z[r.clone()]);
             if !cone.soc {
                 if !(s[0] > 0.0 && z[0] > 0.0) {
-                    return None;
+                    return false;
                 }
-                eta.push((s[0] / z[0]).sqrt());
+                self.eta.push((s[0] / z[0]).sqrt());
                 continue;
             }
             let (ds, dz) = (soc_det(s), soc_det(z));
             if !(ds > 0.0 && dz > 0.0 && s[0] > 0.0 && z[0] > 0.0) {
-                return None;
+                return false;
             }
             let (ns, nz) = (ds.sqrt(), dz.sqrt());
             let sz: f64 = s.iter().zip(z).map(|(a, b)| a * b).sum::<f64>() / (ns * nz);
             let gamma = ((1.0 + sz) / 2.0).sqrt();
-            let w = &mut wbar[r];
+            let w = &mut self.wbar[r];
             w[0] = (s[0] / ns + z[0] / nz) / (2.0 * gamma);
             for k in 1..cone.dim {
                 w[k] = (s[k] / ns - z[k] / nz) / (2.0 * gamma);
             }
-            eta.push((ds / dz).sqrt().sqrt());
+            self.eta.push((ds / dz).sqrt().sqrt());
         }
-        Some(Scaling { eta, wbar })
+        true
     }
 
     /// v ← W v (`inverse`: W⁻¹ v), cone by cone.
@@ -656,7 +660,66 @@ struct Factor<'a> {
     balance: VT,
     /// Per group: W² over its square part, and its extra rows' entries.
     w2: Vec<(M4, V4)>,
-    scaling: &'a Scaling,
+}
+
+/// A Newton step's parts.
+#[derive(Debug, Clone)]
+struct Step {
+    dx: Vec<f64>,
+    dy: Vec<f64>,
+    dz: Vec<f64>,
+}
+
+impl Step {
+    fn zeros(p: &Problem) -> Step {
+        Step {
+            dx: vec![0.0; p.n],
+            dy: vec![0.0; p.n_eq()],
+            dz: vec![0.0; p.g.len()],
+        }
+    }
+}
+
+/// What the solves write and read between, allocated once per program: the iterations
+/// allocate nothing.
+#[derive(Debug, Clone)]
+struct Scratch {
+    /// Per group, its response to its own right-hand side (dx, dz, and r₂).
+    own: Vec<(V4, VR, VR)>,
+    /// The refinement's correction and its candidate step.
+    correction: Step,
+    next: Step,
+    res: Residual,
+}
+
+/// The residual of a step, per block of rows, and its work vectors.
+#[derive(Debug, Clone)]
+struct Residual {
+    ex: Vec<f64>,
+    ey: Vec<f64>,
+    ez: Vec<f64>,
+    t: Vec<f64>,
+    gx: Vec<f64>,
+    w2dz: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(p: &Problem) -> Scratch {
+        let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
+        Scratch {
+            own: Vec::with_capacity(p.data.len()),
+            correction: Step::zeros(p),
+            next: Step::zeros(p),
+            res: Residual {
+                ex: vec![0.0; n],
+                ey: vec![0.0; n_eq],
+                ez: vec![0.0; m],
+                t: vec![0.0; n],
+                gx: vec![0.0; m],
+                w2dz: vec![0.0; m],
+            },
+        }
+    }
 }
 
 /// A group's factor: only G_g⁻¹ when G_g is square (its solves are in closed form); for a
@@ -774,11 +837,24 @@ fn square_x(inverse: &M4, w2: &M4, r2: &VR, dz: &V4) -> V4 {
 }
 
 impl<'a> Factor<'a> {
-    fn new(p: &'a Problem, scaling: &'a Scaling) -> Option<Factor<'a>> {
+    /// A factor to be [`update`](Self::update)d (its LU is the identity's until then).
+    fn new(p: &Problem) -> Factor<'a> {
+        Factor {
+            groups: Vec::with_capacity(p.data.len()),
+            lu: nalgebra::SMatrix::<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>::identity().lu(),
+            balance: VT::repeat(1.0),
+            w2: Vec::with_capacity(p.data.len()),
+        }
+    }
+
+    /// Factor the system at `scaling`, reusing this one's storage; false if it is singular.
+    fn update(&mut self, p: &'a Problem, scaling: &Scaling) -> bool {
         let n_eq = p.n_eq();
         let mut t = p.t_const;
-        let mut groups = Vec::with_capacity(p.data.len());
-        let mut w2s = Vec::with_capacity(p.data.len());
+        let groups = &mut self.groups;
+        let w2s = &mut self.w2;
+        groups.clear();
+        w2s.clear();
         for data in &p.data {
             let nv = data.nv;
             let (w2, omega) = square_w2(&p.cones, scaling, data);
@@ -814,7 +890,9 @@ impl<'a> Factor<'a> {
                         schur[(j, j)] += omega[j];
                     }
                 }
-                let schur = nalgebra::Cholesky::new(schur)?;
+                let Some(schur) = nalgebra::Cholesky::new(schur) else {
+                    return false;
+                };
                 let solve = |r1: &V4, r2: &VR| solve_split(data, sp, &schur, &w2, r1, r2);
                 // The responses to the equality multipliers, all columns at once (r₂ = 0, so
                 // y₀ = P_g): dz_e = S⁻¹ VᵀW'²P, dz_s = P − V dz_e, dx = Ĝ⁻¹ W'² dz_s.
@@ -841,10 +919,10 @@ impl<'a> Factor<'a> {
                 continue;
             }
             // Neither square nor split: Problem::new refuses such groups.
-            return None;
+            return false;
         }
         if !t.iter().all(|v| v.is_finite()) {
-            return None;
+            return false;
         }
         // Scaled symmetrically to unit diagonal where it has one: its entries span many
         // orders of magnitude near the optimum, and LU's pivoting then works on like sizes.
@@ -863,19 +941,22 @@ impl<'a> Factor<'a> {
         }
         let lu = t.lu();
         if !lu.is_invertible() {
-            return None;
+            return false;
         }
-        Some(Factor {
-            groups,
-            lu,
-            balance,
-            w2: w2s,
-            scaling,
-        })
+        self.lu = lu;
+        self.balance = balance;
+        true
     }
 
-    /// One solve of Aᵀdy + Gᵀdz = bx, A dx = by, G dx − W²dz = bz, from the factors.
-    fn solve_once(&self, p: &Problem, bx: &[f64], by: &[f64], bz: &[f64]) -> [Vec<f64>; 3] {
+    /// One solve of Aᵀdy + Gᵀdz = bx, A dx = by, G dx − W²dz = bz, from the factors, into
+    /// `out`.
+    fn solve_once(
+        &self,
+        p: &Problem,
+        [bx, by, bz]: [&[f64]; 3],
+        out: &mut Step,
+        own: &mut Vec<(V4, VR, VR)>,
+    ) {
         let n_eq = p.n_eq();
         let shared = p.shared();
         let mut rhs = VT::zeros();
@@ -883,7 +964,7 @@ impl<'a> Factor<'a> {
         rhs[n_eq] = bx[shared];
         // Each block's response to its own right-hand side (for a square block: dz, and
         // its r₂ kept for the second half).
-        let mut own = Vec::with_capacity(self.groups.len());
+        own.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
@@ -916,9 +997,9 @@ impl<'a> Factor<'a> {
         let dy_t =
             nalgebra::SVector::<f64, MAX_EQ>::from_fn(|i, _| if i < n_eq { sol[i] } else { 0.0 });
         let dshared = sol[n_eq];
-        let mut dx = vec![0.0; p.n];
-        let mut dz = vec![0.0; p.g.len()];
-        for (g, ((gf, data), (x, z, r2))) in self.groups.iter().zip(&p.data).zip(own).enumerate() {
+        for (g, ((gf, data), (x, z, r2))) in
+            self.groups.iter().zip(&p.data).zip(own.iter()).enumerate()
+        {
             let (x, z) = match gf {
                 GroupFactor::Extra { ex, ez, fx, fz, .. } => {
                     (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
@@ -934,76 +1015,107 @@ impl<'a> Factor<'a> {
             };
             let vars = &p.groups[g];
             for v in 0..data.nv {
-                dx[vars[v]] = x[v];
+                out.dx[vars[v]] = x[v];
             }
             for (i, &row) in data.rows.iter().enumerate() {
-                dz[row] = z[i];
+                out.dz[row] = z[i];
             }
         }
-        dx[shared] = dshared;
-        [dx, sol.rows(0, n_eq).iter().copied().collect(), dz]
+        out.dx[shared] = dshared;
+        out.dy.copy_from_slice(sol.rows(0, n_eq).as_slice());
     }
 
-    /// The solve, refined against the unreduced system (W² applied in closed form) while
-    /// that helps.
-    fn solve(&self, p: &Problem, bx: &[f64], by: &[f64], bz: &[f64]) -> [Vec<f64>; 3] {
-        let mut best = self.solve_once(p, bx, by, bz);
-        let size = norm_inf(bx).max(norm_inf(by)).max(norm_inf(bz));
-        let residual = |[dx, dy, dz]: &[Vec<f64>; 3]| {
-            let mut ex = bx.to_vec();
-            let mut t = vec![0.0; p.n];
-            p.at_times_add(dy, &mut t);
-            p.gt_times_add(&p.g, dz, &mut t);
-            ex.iter_mut().zip(&t).for_each(|(e, v)| *e -= v);
-            let ey: Vec<f64> = p.a_times(dx).iter().zip(by).map(|(a, b)| b - a).collect();
-            let mut gx = vec![0.0; p.g.len()];
-            p.g_times(dx, &mut gx);
-            let mut w2dz = dz.clone();
-            self.scaling.apply(&p.cones, &mut w2dz, false);
-            self.scaling.apply(&p.cones, &mut w2dz, false);
-            let ez: Vec<f64> = (0..p.g.len()).map(|r| bz[r] - gx[r] + w2dz[r]).collect();
-            let err = norm_inf(&ex).max(norm_inf(&ey)).max(norm_inf(&ez));
-            (err, [ex, ey, ez])
-        };
-        let (mut err, mut res) = residual(&best);
+    /// The solve into `out`, refined against the unreduced system (W² applied in closed
+    /// form) while that helps.
+    fn solve(
+        &self,
+        p: &Problem,
+        scaling: &Scaling,
+        b: [&[f64]; 3],
+        out: &mut Step,
+        scratch: &mut Scratch,
+    ) {
+        self.solve_once(p, b, out, &mut scratch.own);
+        let size = b.iter().map(|v| norm_inf(v)).fold(0.0, f64::max);
+        let mut err = residual(p, scaling, b, out, &mut scratch.res);
         for _ in 0..REFINE {
             if err.is_nan() || err <= 1e-13 * size {
                 break;
             }
-            let [ex, ey, ez] = &res;
-            let [cx, cy, cz] = self.solve_once(p, ex, ey, ez);
-            let mut next = best.clone();
-            next[0].iter_mut().zip(&cx).for_each(|(x, c)| *x += c);
-            next[1].iter_mut().zip(&cy).for_each(|(y, c)| *y += c);
-            next[2].iter_mut().zip(&cz).for_each(|(z, c)| *z += c);
-            let (e, r) = residual(&next);
+            let Scratch {
+                own,
+                correction,
+                next,
+                res,
+            } = scratch;
+            self.solve_once(p, [&res.ex, &res.ey, &res.ez], correction, own);
+            for (n, (o, c)) in next.dx.iter_mut().zip(out.dx.iter().zip(&correction.dx)) {
+                *n = o + c;
+            }
+            for (n, (o, c)) in next.dy.iter_mut().zip(out.dy.iter().zip(&correction.dy)) {
+                *n = o + c;
+            }
+            for (n, (o, c)) in next.dz.iter_mut().zip(out.dz.iter().zip(&correction.dz)) {
+                *n = o + c;
+            }
+            let e = residual(p, scaling, b, next, res);
             if e.is_nan() || e >= 0.5 * err {
                 break; // refinement no longer helps: keep the best
             }
-            (best, err, res) = (next, e, r);
+            std::mem::swap(out, next);
+            err = e;
         }
-        best
     }
 
-    /// The Newton step, with W dz beside it.
+    /// The Newton step into `out`, with W dz into `wdz`.
+    #[allow(clippy::too_many_arguments)]
     fn newton(
         &self,
         p: &Problem,
         scaling: &Scaling,
-        bx: &[f64],
-        by: &[f64],
-        bz: &[f64],
+        b: [&[f64]; 3],
         refine: bool,
-    ) -> [Vec<f64>; 4] {
-        let [dx, dy, dz] = if refine {
-            self.solve(p, bx, by, bz)
+        out: &mut Step,
+        wdz: &mut [f64],
+        scratch: &mut Scratch,
+    ) {
+        if refine {
+            self.solve(p, scaling, b, out, scratch);
         } else {
-            self.solve_once(p, bx, by, bz)
-        };
-        let mut wdz = dz.clone();
-        scaling.apply(&p.cones, &mut wdz, false);
-        [dx, dy, dz, wdz]
+            self.solve_once(p, b, out, &mut scratch.own);
+        }
+        wdz.copy_from_slice(&out.dz);
+        scaling.apply(&p.cones, wdz, false);
     }
+}
+
+/// The residual of `step` in the unreduced system with right-hand side `b`, into `s`'s ex,
+/// ey and ez; returns its largest entry.
+fn residual(
+    p: &Problem,
+    scaling: &Scaling,
+    [bx, by, bz]: [&[f64]; 3],
+    step: &Step,
+    s: &mut Residual,
+) -> f64 {
+    s.t.iter_mut().for_each(|v| *v = 0.0);
+    p.at_times_add(&step.dy, &mut s.t);
+    p.gt_times_add(&p.g, &step.dz, &mut s.t);
+    for (e, (b, t)) in s.ex.iter_mut().zip(bx.iter().zip(&s.t)) {
+        *e = b - t;
+    }
+    p.a_times(&step.dx, &mut s.ey);
+    for (e, b) in s.ey.iter_mut().zip(by) {
+        *e = b - *e;
+    }
+    p.g_times(&step.dx, &mut s.gx);
+    s.w2dz.copy_from_slice(&step.dz);
+    scaling.apply(&p.cones, &mut s.w2dz, false);
+    scaling.apply(&p.cones, &mut s.w2dz, false);
+    for (e, (b, (g, w))) in s.ez.iter_mut().zip(bz.iter().zip(s.gx.iter().zip(&s.w2dz))) {
+        *e = b - g + w;
+    }
+    norm_inf(&s.ex).max(norm_inf(&s.ey)).max(norm_inf(&s.ez))
 }
 
 /// Move the shared variable until s = h − G x is inside every cone, each cone at least 1
@@ -1082,7 +1194,13 @@ fn into_cones(cones: &[Cone], u: &mut [f64]) {
 }
 
 /// An iterate kept: its worst measure, x, y, z and its iteration.
-type Best = (f64, Vec<f64>, Vec<f64>, Vec<f64>, u32);
+struct Best {
+    merit: f64,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    at: u32,
+}
 
 /// Solve the program, or say why not (the caller then falls back to clarabel).
 pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Failure> {
@@ -1097,17 +1215,31 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
     let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
     let cones = &p.cones;
     let degree = cones.len() as f64;
+    let mut scratch = Scratch::new(&p);
+    let mut factor = Factor::new(&p);
+    let (mut step, mut wdz) = (Step::zeros(&p), vec![0.0; m]);
 
     // Start (as CVXOPT's cone programs do): the least-squares points at W = I, pushed into
     // the cones.
-    let unit = Scaling {
+    let mut scaling = Scaling {
         eta: vec![1.0; cones.len()],
         wbar: identity(cones, m),
     };
-    let factor = Factor::new(&p, &unit).ok_or_else(|| fail("singular at the start", 0))?;
+    if !factor.update(&p, &scaling) {
+        return Err(fail("singular at the start", 0));
+    }
     let zeros_n = vec![0.0; n];
-    let [mut x, _, sneg, _] = factor.newton(&p, &unit, &zeros_n, &p.b, &p.h, true);
-    let mut s: Vec<f64> = sneg.iter().map(|v| -v).collect();
+    factor.newton(
+        &p,
+        &scaling,
+        [&zeros_n, &p.b, &p.h],
+        true,
+        &mut step,
+        &mut wdz,
+        &mut scratch,
+    );
+    let mut x = step.dx.clone();
+    let mut s: Vec<f64> = step.dz.iter().map(|v| -v).collect();
     // The margin program has a strictly feasible point on this line (a margin low enough,
     // or a peak high enough): starting there keeps A x = b and G x + s = h exact
     // throughout, and the iterations need only close the gap.
@@ -1115,14 +1247,31 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         into_cones(cones, &mut s);
     }
     let minus_c: Vec<f64> = p.c.iter().map(|v| -v).collect();
-    let [_, mut y, mut z, _] =
-        factor.newton(&p, &unit, &minus_c, &vec![0.0; n_eq], &vec![0.0; m], true);
+    let (zeros_eq, zeros_m) = (vec![0.0; n_eq], vec![0.0; m]);
+    factor.newton(
+        &p,
+        &scaling,
+        [&minus_c, &zeros_eq, &zeros_m],
+        true,
+        &mut step,
+        &mut wdz,
+        &mut scratch,
+    );
+    let mut y = step.dy.clone();
+    let mut z = step.dz.clone();
     into_cones(cones, &mut z);
 
     let e = identity(cones, m);
     let scale_p = 1.0 + norm_inf(&p.b).max(norm_inf(&p.h));
     let scale_d = 1.0 + norm_inf(&p.c);
-    let mut gx = vec![0.0; m];
+    // Every vector the iterations need, allocated once.
+    let buffer = |len| vec![0.0; len];
+    let (mut rx, mut ry, mut rz, mut gx) = (buffer(n), buffer(n_eq), buffer(m), buffer(m));
+    let (mut bx, mut by, mut bz) = (buffer(n), buffer(n_eq), buffer(m));
+    let (mut lambda, mut sds_a, mut ds_a) = (buffer(m), buffer(m), buffer(m));
+    let (mut ll, mut cross, mut rc, mut dc) = (buffer(m), buffer(m), buffer(m), buffer(m));
+    let (mut ds, mut sds, mut next_s, mut next_z) = (buffer(m), buffer(m), buffer(m), buffer(m));
+    let (mut affine, mut wdz_a) = (Step::zeros(&p), buffer(m));
     // The best iterate so far, by its worst measure: returned if the iterations stall
     // after reaching clarabel's own tolerance.
     let mut best: Option<Best> = None;
@@ -1142,18 +1291,21 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         }
     };
     let give_up = |best: Option<Best>, why: &str, it| match best {
-        Some((merit, x, y, z, at)) if merit <= settings.tolerance => Ok(finish(x, &y, &z, at)),
+        Some(b) if b.merit <= settings.tolerance => Ok(finish(b.x, &b.y, &b.z, b.at)),
         _ => Err(fail(why, it)),
     };
     let cap = MAX_ITER.min(settings.max_iter);
     for it in 0..cap {
         // Residuals.
-        let mut rx = p.c.clone();
+        rx.copy_from_slice(&p.c);
         p.at_times_add(&y, &mut rx);
         p.gt_times_add(&p.g, &z, &mut rx);
-        let ry: Vec<f64> = p.a_times(&x).iter().zip(&p.b).map(|(a, b)| a - b).collect();
+        p.a_times(&x, &mut ry);
+        ry.iter_mut().zip(&p.b).for_each(|(r, b)| *r -= b);
         p.g_times(&x, &mut gx);
-        let rz: Vec<f64> = (0..m).map(|r| gx[r] + s[r] - p.h[r]).collect();
+        for r in 0..m {
+            rz[r] = gx[r] + s[r] - p.h[r];
+        }
         let pcost = dot(&p.c, &x);
         let dcost = -dot(&p.b, &y) - dot(&p.h, &z);
         let gap = dot(&s, &z);
@@ -1170,13 +1322,29 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
             return Ok(finish(x, &y, &z, it));
         }
         let merit = pres.max(dres).max(rel_gap);
-        if best.as_ref().is_none_or(|b| merit < b.0) {
-            best = Some((merit, x.clone(), y.clone(), z.clone(), it));
+        match &mut best {
+            Some(b) if merit >= b.merit => {}
+            Some(b) => {
+                b.merit = merit;
+                b.x.copy_from_slice(&x);
+                b.y.copy_from_slice(&y);
+                b.z.copy_from_slice(&z);
+                b.at = it;
+            }
+            None => {
+                best = Some(Best {
+                    merit,
+                    x: x.clone(),
+                    y: y.clone(),
+                    z: z.clone(),
+                    at: it,
+                })
+            }
         }
         // Past clarabel's tolerance and no better for a few iterations: rounding has the
         // last word.
-        if let Some((merit, _, _, _, at)) = &best {
-            if *merit <= settings.tolerance && it >= at + 4 {
+        if let Some(b) = &best {
+            if b.merit <= settings.tolerance && it >= b.at + 4 {
                 return give_up(best, "stalled", it);
             }
         }
@@ -1184,75 +1352,99 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         if norm_inf(&x).max(norm_inf(&z)).max(norm_inf(&y)) > 1e12 {
             return give_up(best, "diverging (infeasible?)", it);
         }
-        let Some(scaling) = Scaling::new(cones, &s, &z) else {
+        if !scaling.update(cones, &s, &z) {
             return give_up(best, "left the cones", it);
-        };
-        let Some(factor) = Factor::new(&p, &scaling) else {
+        }
+        if !factor.update(&p, &scaling) {
             return give_up(best, "singular Newton system", it);
-        };
-        let mut lambda = z.clone();
+        }
+        lambda.copy_from_slice(&z);
         scaling.apply(cones, &mut lambda, false);
         let mu = gap / degree;
 
-        let bx: Vec<f64> = rx.iter().map(|v| -v).collect();
-        let by: Vec<f64> = ry.iter().map(|v| -v).collect();
+        bx.iter_mut().zip(&rx).for_each(|(b, r)| *b = -r);
+        by.iter_mut().zip(&ry).for_each(|(b, r)| *b = -r);
         // Predictor: complementarity target 0 (W dc = −s).
-        let bz: Vec<f64> = (0..m).map(|r| -rz[r] + s[r]).collect();
+        for r in 0..m {
+            bz[r] = -rz[r] + s[r];
+        }
         // (The predictor only sets the centring and the second-order term: no refinement.)
-        let [_, _, dz_a, wdz_a] = factor.newton(&p, &scaling, &bx, &by, &bz, false);
+        factor.newton(
+            &p,
+            &scaling,
+            [&bx, &by, &bz],
+            false,
+            &mut affine,
+            &mut wdz_a,
+            &mut scratch,
+        );
         // W⁻¹ ds = −λ − W dz.
-        let sds_a: Vec<f64> = (0..m).map(|r| -lambda[r] - wdz_a[r]).collect();
-        let mut ds_a = sds_a.clone();
+        for r in 0..m {
+            sds_a[r] = -lambda[r] - wdz_a[r];
+        }
+        ds_a.copy_from_slice(&sds_a);
         scaling.apply(cones, &mut ds_a, false);
         let alpha_a =
             max_step(cones, &lambda, &sds_a, 1.0).min(max_step(cones, &lambda, &wdz_a, 1.0));
         let affine_gap: f64 = (0..m)
-            .map(|r| (s[r] + alpha_a * ds_a[r]) * (z[r] + alpha_a * dz_a[r]))
+            .map(|r| (s[r] + alpha_a * ds_a[r]) * (z[r] + alpha_a * affine.dz[r]))
             .sum();
         let sigma = (affine_gap / gap).clamp(0.0, 1.0).powi(3);
 
         // Corrector: λ∘λ + (W⁻¹ds)∘(W dz) − σμe, all over λ.
-        let mut ll = vec![0.0; m];
         jordan(cones, &lambda, &lambda, &mut ll);
-        let mut cross = vec![0.0; m];
         jordan(cones, &sds_a, &wdz_a, &mut cross);
-        let rc: Vec<f64> = (0..m)
-            .map(|r| -ll[r] - cross[r] + sigma * mu * e[r])
-            .collect();
-        let mut dc = vec![0.0; m];
+        for r in 0..m {
+            rc[r] = -ll[r] - cross[r] + sigma * mu * e[r];
+        }
         jordan_solve(cones, &lambda, &rc, &mut dc);
-        let mut wdc = dc.clone();
-        scaling.apply(cones, &mut wdc, false);
-        let bz: Vec<f64> = (0..m).map(|r| -rz[r] - wdc[r]).collect();
-        let [dx, dy, dz, wdz] = factor.newton(&p, &scaling, &bx, &by, &bz, true);
-        // ds = W (dc − W dz).
-        let mut ds: Vec<f64> = (0..m).map(|r| dc[r] - wdz[r]).collect();
+        // W dc, into ds for now.
+        ds.copy_from_slice(&dc);
         scaling.apply(cones, &mut ds, false);
-
-        // The step to the boundary, measured at λ (well centred) in scaled coordinates: W
-        // maps the cones onto themselves.
-        let sds: Vec<f64> = (0..m).map(|r| dc[r] - wdz[r]).collect();
+        for r in 0..m {
+            bz[r] = -rz[r] - ds[r];
+        }
+        factor.newton(
+            &p,
+            &scaling,
+            [&bx, &by, &bz],
+            true,
+            &mut step,
+            &mut wdz,
+            &mut scratch,
+        );
+        // ds = W (dc − W dz); the step to the boundary is measured at λ (well centred) in
+        // scaled coordinates, on dc − W dz: W maps the cones onto themselves.
+        for r in 0..m {
+            sds[r] = dc[r] - wdz[r];
+        }
+        ds.copy_from_slice(&sds);
+        scaling.apply(cones, &mut ds, false);
         let mut alpha = (0.99 * max_step(cones, &lambda, &sds, f64::INFINITY))
             .min(0.99 * max_step(cones, &lambda, &wdz, f64::INFINITY))
             .min(1.0);
         // Rounding can still put a point on the boundary: step back until both are inside.
-        let mut next = (s.clone(), z.clone());
         loop {
             if alpha.is_nan() || alpha <= 1e-12 {
                 return give_up(best, "stalled", it);
             }
             for r in 0..m {
-                next.0[r] = s[r] + alpha * ds[r];
-                next.1[r] = z[r] + alpha * dz[r];
+                next_s[r] = s[r] + alpha * ds[r];
+                next_z[r] = z[r] + alpha * step.dz[r];
             }
-            if interior(cones, &next.0) && interior(cones, &next.1) {
+            if interior(cones, &next_s) && interior(cones, &next_z) {
                 break;
             }
             alpha *= 0.8;
         }
-        (s, z) = next;
-        x.iter_mut().zip(&dx).for_each(|(v, d)| *v += alpha * d);
-        y.iter_mut().zip(&dy).for_each(|(v, d)| *v += alpha * d);
+        std::mem::swap(&mut s, &mut next_s);
+        std::mem::swap(&mut z, &mut next_z);
+        x.iter_mut()
+            .zip(&step.dx)
+            .for_each(|(v, d)| *v += alpha * d);
+        y.iter_mut()
+            .zip(&step.dy)
+            .for_each(|(v, d)| *v += alpha * d);
     }
     give_up(best, "did not converge", cap)
 }
@@ -1274,7 +1466,8 @@ mod tests {
         let cones = soc(3);
         let s = [2.0, 0.5, -1.2];
         let z = [1.5, -0.9, 0.3];
-        let w = Scaling::new(&cones, &s, &z).unwrap();
+        let mut w = Scaling::default();
+        assert!(w.update(&cones, &s, &z));
         let (mut wz, mut ws) = (z.to_vec(), s.to_vec());
         w.apply(&cones, &mut wz, false);
         w.apply(&cones, &mut ws, true);
