@@ -140,10 +140,19 @@ fn same_singular_values_to(a: &Rec, b: &Rec, tol: f64) {
     }
 }
 
-/// Positions written `far` sizes from the origin keep only far · 2⁻⁵² of the grasp's size:
-/// that is how closely a moved grasp can match the original at all.
-fn far_tolerance(far: f64) -> f64 {
-    1e-8 + 1e-14 * far
+/// Positions written `far` from the origin keep only far · 2⁻⁵² of their digits, and G_c
+/// sees them relative to ℓ (theory §3): that is how closely a moved grasp can match the
+/// original at all. (Two contacts 6 mm apart moved 1e8 away: σ moves by 2.5e-6.)
+fn far_tolerance(cs: &[C], far: f64) -> f64 {
+    let k = cs.len() as f64;
+    let c: Vec<f64> = (0..3)
+        .map(|i| cs.iter().map(|x| x.p[i]).sum::<f64>() / k)
+        .collect();
+    let spread = cs
+        .iter()
+        .map(|x| (0..3).map(|i| (x.p[i] - c[i]).powi(2)).sum::<f64>().sqrt())
+        .fold(0.0, f64::max);
+    1e-8 + 1e-14 * far / spread.min(1.0)
 }
 
 /// The grasp moved rigidly by rotation `q` (a quaternion) and translation `t`, written in
@@ -294,7 +303,7 @@ proptest! {
         same_verdict(&a, &b);
         let slack = rounding_slack(&cs, header, far, &a);
         same_margin_to(&a, &b, slack);
-        same_singular_values_to(&a, &b, far_tolerance(far));
+        same_singular_values_to(&a, &b, far_tolerance(&cs, far));
         // Without a fixed L only the soft fingers' torsion term moves with the origin.
         if cs.iter().all(|x| x.kind < 2) {
             let c = analyze_text(&toml(&shifted, "", false));
@@ -318,6 +327,6 @@ proptest! {
         check_certificate(&b);
         same_verdict(&a, &b);
         same_margin_to(&a, &b, rounding_slack(&cs, "space = \"planar\"\n", far, &a));
-        same_singular_values_to(&a, &b, far_tolerance(far));
+        same_singular_values_to(&a, &b, far_tolerance(&cs, far));
     }
 }
