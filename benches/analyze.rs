@@ -133,9 +133,22 @@ fn loads(c: &mut Criterion) {
             mass: None,
         };
         let limits = vec![None; k];
-        g.bench_function(BenchmarkId::new("least_grip", k), |b| {
-            b.iter(|| grasp::loads::least_grip(&map, &r, black_box(&load), &limits, &settings))
-        });
+        // A force-closure grasp, no limits: the dedicated solver first (as `grasp analyze`
+        // does), and clarabel alone.
+        for (name, feasible) in [("least_grip", true), ("least_grip_clarabel", false)] {
+            g.bench_function(BenchmarkId::new(name, k), |b| {
+                b.iter(|| {
+                    grasp::loads::least_grip(
+                        &map,
+                        &r,
+                        black_box(&load),
+                        &limits,
+                        feasible,
+                        &settings,
+                    )
+                })
+            });
+        }
     }
     g.finish();
 }

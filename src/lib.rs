@@ -89,7 +89,7 @@ pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
     let map = grasp_map::GraspMap::new(grasp)?;
     let rank = grasp_map::rank(&map, settings);
     let closure = closure::closure(&map, &rank, settings)?;
-    let loads = loads::loads(grasp, &map, &rank, settings)?;
+    let loads = loads::loads(grasp, &map, &rank, closure.force_closure(), settings)?;
     let quality = options.quality.as_ref().map(|request| {
         // Where W is thinnest when the grasp is open: the unresisted wrench, else the
         // margin program's (unchecked) dual direction, in normalised coordinates.

@@ -10,7 +10,7 @@ use crate::certificate;
 use crate::error::{Program as Which, SolverError};
 use crate::grasp_map::{GraspMap, Rank};
 use crate::model::{Grasp, Load};
-use crate::program::{Formulation, Variables, STAGES};
+use crate::program::{Formulation, Variables};
 use crate::settings::Settings;
 use crate::socp::{Attempt, Failure, Program, Status};
 use crate::vector;
@@ -54,11 +54,14 @@ impl Hold {
     }
 }
 
-/// Solve every load of the grasp, in order.
+/// Solve every load of the grasp, in order. `closed`: the grasp is force closure, so that
+/// every load is balanced inside the cones when there are no limits (only a hint of which
+/// solver to try first: it decides nothing).
 pub fn loads(
     grasp: &Grasp,
     map: &GraspMap,
     rank: &Rank,
+    closed: bool,
     settings: &Settings,
 ) -> Result<Vec<Hold>, SolverError> {
     let limits: Vec<Option<f64>> = grasp.contacts.iter().map(|c| c.max_normal_force).collect();
@@ -67,7 +70,7 @@ pub fn loads(
         .iter()
         .enumerate()
         .map(|(index, load)| {
-            hold(map, rank, load, &limits, settings).map_err(|f| SolverError {
+            hold(map, rank, load, &limits, closed, settings).map_err(|f| SolverError {
                 program: Which::Load { index },
                 status: f.status,
                 iterations: f.iterations,
@@ -81,10 +84,11 @@ fn hold(
     rank: &Rank,
     load: &Load,
     limits: &[Option<f64>],
+    closed: bool,
     settings: &Settings,
 ) -> Result<Hold, Failure> {
     let unlimited = vec![None; limits.len()];
-    let Some((t0, f0)) = least_grip(map, rank, load, &unlimited, settings)? else {
+    let Some((t0, f0)) = least_grip(map, rank, load, &unlimited, closed, settings)? else {
         return Ok(Hold::NotBalanceable);
     };
     // The unlimited optimum is optimal with the limits too when it respects them.
@@ -96,15 +100,17 @@ fn hold(
             contact_forces: f0,
         });
     }
-    Ok(match least_grip(map, rank, load, limits, settings)? {
-        Some((peak, contact_forces)) => Hold::Held {
-            peak,
-            contact_forces,
+    Ok(
+        match least_grip(map, rank, load, limits, false, settings)? {
+            Some((peak, contact_forces)) => Hold::Held {
+                peak,
+                contact_forces,
+            },
+            None => Hold::ExceedsLimits {
+                peak_without_limits: t0,
+            },
         },
-        None => Hold::ExceedsLimits {
-            peak_without_limits: t0,
-        },
-    })
+    )
 }
 
 /// The load program of theory §6 for the unit load `unit` (intrinsic, |unit| = 1; the
@@ -139,12 +145,13 @@ pub fn load_program<'a>(
 
 /// minimise t subject to G f = −w_e, f ∈ FC, f_i,normal ≤ t and ≤ the contact's limit, for
 /// the unit load; the answer (peak, forces in file units) is scaled back and checked.
-/// `None`: infeasible.
+/// `None`: infeasible. `feasible`: the program is known to be feasible (see [`loads`]).
 pub fn least_grip(
     map: &GraspMap,
     rank: &Rank,
     load: &Load,
     limits: &[Option<f64>],
+    feasible: bool,
     settings: &Settings,
 ) -> Result<Option<(f64, Vec<f64>)>, Failure> {
     let p = map.wrench_dim();
@@ -161,10 +168,13 @@ pub fn least_grip(
         iterations: 0,
     };
     let mut built: Vec<(Formulation, (Variables, Program))> = Vec::new();
-    // The dedicated solver solves this program too (tests/it/solver.rs), but starts it
-    // infeasible and took more iterations than clarabel: slower at k = 4 (README, "Speed"),
-    // so loads go to clarabel first.
-    for (formulation, attempt) in STAGES.into_iter().filter(|(_, a)| *a != Attempt::Dedicated) {
+    // The dedicated solver has no infeasibility detection: on a load that cannot be held it
+    // runs until its iterates diverge (6–24 iterations in tests/it/solver.rs, clarabel then
+    // decides in about 8). So it goes first only where the program is known to be feasible:
+    // a force-closure grasp, no limits. Elsewhere clarabel alone.
+    let stages = crate::program::stages_for(&settings.solver)
+        .filter(|(_, a)| feasible || *a != Attempt::Dedicated);
+    for (formulation, attempt) in stages {
         if !built.iter().any(|(f, _)| *f == formulation) {
             let Some(b) = build(formulation) else {
                 return Ok(None);

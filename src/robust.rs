@@ -169,11 +169,11 @@ fn sample(grasp: &Grasp, quality: bool, settings: &Settings) -> Result<Sample, E
     let map = GraspMap::new(grasp)?;
     let rank = grasp_map::rank(&map, settings);
     let closure = crate::closure::closure(&map, &rank, settings)?;
-    let holds = crate::loads::loads(grasp, &map, &rank, settings)?
+    let closed = closure.force_closure();
+    let holds = crate::loads::loads(grasp, &map, &rank, closed, settings)?
         .iter()
         .map(|h| h.holds())
         .collect();
-    let closed = closure.force_closure();
     let epsilon_l1 = quality.then(|| {
         if closed {
             quality::epsilon(&map, Sections::Exact, Norm::L1, &settings.epsilon).value
