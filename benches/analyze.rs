@@ -121,7 +121,7 @@ fn parts(c: &mut Criterion) {
 fn loads(c: &mut Criterion) {
     let settings = Settings::default();
     let mut g = c.benchmark_group("load");
-    for k in [4, 256] {
+    for k in [4, 16, 64, 256] {
         let text = sphere_grasp(k, "soft-finger");
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
@@ -133,8 +133,8 @@ fn loads(c: &mut Criterion) {
             mass: None,
         };
         let limits = vec![None; k];
-        // A force-closure grasp, no limits: the dedicated solver first (as `grasp analyze`
-        // does), and clarabel alone.
+        // A force-closure grasp, no limits: as `grasp analyze` does it (the dedicated solver
+        // first from 32 contacts), and clarabel alone.
         for (name, feasible) in [("least_grip", true), ("least_grip_clarabel", false)] {
             g.bench_function(BenchmarkId::new(name, k), |b| {
                 b.iter(|| {

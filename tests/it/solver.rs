@@ -330,3 +330,40 @@ fn verdicts_at_every_scale_match_clarabel_alone() {
     eprintln!("scan: {n} grasps, {closed} closed, worst margin difference {worst:e}");
     assert!(n > 700 && closed > 100, "{n} grasps, {closed} closed");
 }
+
+/// Loads on force-closure grasps of 32–96 contacts, where the dedicated solver goes first:
+/// the same verdicts and peaks (to 1e-8) as clarabel alone, and the balancing forces pass
+/// the independent check (`check_certificate` checks loads too).
+#[test]
+fn many_contact_loads_match_clarabel_alone() {
+    let on = options();
+    let mut off = on.clone();
+    off.settings.solver.dedicated = false;
+    let mut rng = XorShift::new(32);
+    let mut held = 0;
+    for (round, k) in [32, 40, 64, 96].into_iter().enumerate() {
+        let kinds = [[1].as_slice(), &[2], &[0, 1, 2], &[1, 2]][round];
+        let text = toml(&random_contacts(&mut rng, k, kinds), "", false)
+            + "[[load]]\nwrench = [0.3, -0.2, -9.81, 0.05, 0.02, -0.01]\n\
+               [[load]]\nmass = 2.0\ncenter_of_mass = [0.1, 0.0, 0.2]\n";
+        let grasp = grasp::load(text.as_bytes(), &on.settings).unwrap();
+        let a = grasp::analyze(&grasp, &on).unwrap();
+        let b = grasp::analyze(&grasp, &off).unwrap();
+        assert!(a.closure.force_closure(), "k = {k}: not force closure");
+        for (x, y) in a.loads.iter().zip(&b.loads) {
+            use grasp::loads::Hold;
+            match (x, y) {
+                (Hold::Held { peak: p, .. }, Hold::Held { peak: q, .. }) => {
+                    assert!(
+                        (p - q).abs() <= 1e-8 * q.abs().max(1.0),
+                        "k = {k}: {p} vs {q}"
+                    );
+                    held += 1;
+                }
+                _ => panic!("k = {k}: {x:?} against {y:?}"),
+            }
+        }
+        check_certificate(&analyze_text(&text));
+    }
+    assert_eq!(held, 8);
+}
