@@ -27,10 +27,6 @@ const MAX_ITER: u32 = 80;
 /// Refinement steps of each Newton solve (each only while it halves the residual).
 const REFINE: usize = 1;
 
-/// The iterations refine their Newton solves once the worst of the residuals and the gap
-/// is below this.
-const REFINE_BELOW: f64 = 1e-6;
-
 /// A cone of the program, over a run of consecutive cone rows.
 #[derive(Debug, Clone, Copy)]
 struct Cone {
@@ -1408,14 +1404,11 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         for r in 0..m {
             bz[r] = -rz[r] - ds[r];
         }
-        // Far from the optimum an inexact step costs nothing (the residuals are recomputed
-        // from the iterate each time); near it, the last digits need the refinement.
-        let refine = merit <= REFINE_BELOW;
         factor.newton(
             &p,
             &scaling,
             [&bx, &by, &bz],
-            refine,
+            true,
             &mut step,
             &mut wdz,
             &mut scratch,
