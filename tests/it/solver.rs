@@ -367,3 +367,33 @@ fn many_contact_loads_match_clarabel_alone() {
     }
     assert_eq!(held, 8);
 }
+
+/// Two tiny-friction contacts in the plane (μ ≈ 1e-5, an adversarial review's case): the
+/// dedicated solver itself solves the margin program, to within 1e-8 of clarabel at 1e-12.
+/// Refining the Newton solves only near the optimum once made it run out of iterations here.
+#[test]
+fn a_tiny_friction_planar_pair_is_solved_by_the_dedicated_solver() {
+    let text = "space = \"planar\"\n\
+        [[contact]]\ntype = \"point-with-friction\"\n\
+        position = [1.6888604922411402e-1, -7.25048614305407e-1]\n\
+        normal = [-3.7830066686366326e-1, 7.505884908364305e-1]\nmu = 6.535282947022359e-5\n\
+        [[contact]]\ntype = \"point-with-friction\"\n\
+        position = [5.666423488306753e-2, -2.2853600916113107e-1]\n\
+        normal = [-8.480210372356668e-2, 3.914341708824176e-2]\nmu = 1.4180297380325802e-5\n";
+    let settings = Settings::default();
+    let grasp = grasp::input::parse_grasp(text, &settings).unwrap();
+    let map = GraspMap::new(&grasp).unwrap();
+    let r = rank(&map, &settings);
+    let m = map.columns();
+    let (dedicated, _) = margin_program(&map, &r, 1.0, DEDICATED);
+    let ours = dedicated
+        .solve_with(&SolverSettings::default(), Attempt::Dedicated)
+        .expect("the dedicated solver converges");
+    let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
+    let reference = reference(&plain, m).expect("clarabel at 1e-12 solves it");
+    assert!(
+        (ours.x[m] - reference).abs() <= 1e-8 * reference.abs().max(1.0),
+        "{} against {reference}",
+        ours.x[m]
+    );
+}
