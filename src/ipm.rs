@@ -678,6 +678,19 @@ impl Step {
             dz: vec![0.0; p.g.len()],
         }
     }
+
+    /// self ← a + b, part by part.
+    fn set_sum(&mut self, a: &Step, b: &Step) {
+        for (out, (a, b)) in [
+            (&mut self.dx, (&a.dx, &b.dx)),
+            (&mut self.dy, (&a.dy, &b.dy)),
+            (&mut self.dz, (&a.dz, &b.dz)),
+        ] {
+            out.iter_mut()
+                .zip(a.iter().zip(b))
+                .for_each(|(o, (x, y))| *o = x + y);
+        }
+    }
 }
 
 /// What the solves write and read between, allocated once per program: the iterations
@@ -1049,15 +1062,7 @@ impl<'a> Factor<'a> {
                 res,
             } = scratch;
             self.solve_once(p, [&res.ex, &res.ey, &res.ez], correction, own);
-            for (n, (o, c)) in next.dx.iter_mut().zip(out.dx.iter().zip(&correction.dx)) {
-                *n = o + c;
-            }
-            for (n, (o, c)) in next.dy.iter_mut().zip(out.dy.iter().zip(&correction.dy)) {
-                *n = o + c;
-            }
-            for (n, (o, c)) in next.dz.iter_mut().zip(out.dz.iter().zip(&correction.dz)) {
-                *n = o + c;
-            }
+            next.set_sum(out, correction);
             let e = residual(p, scaling, b, next, res);
             if e.is_nan() || e >= 0.5 * err {
                 break; // refinement no longer helps: keep the best
