@@ -258,6 +258,14 @@ impl Problem {
                 (None, Some(sp)) => (sp.inverse.transpose() * am, V4::zeros()),
                 (None, None) => (Default::default(), V4::zeros()),
             };
+            let mut square_cones = Vec::new();
+            if inverse.is_some() {
+                let mut offset = 0;
+                for &c in cs {
+                    square_cones.push((c, offset));
+                    offset += my_cones[c].dim;
+                }
+            }
             data.push(GroupData {
                 nv,
                 rows,
@@ -267,6 +275,7 @@ impl Problem {
                 inverse,
                 p: pm,
                 q,
+                square_cones,
                 split,
             });
         }
@@ -437,6 +446,25 @@ impl Scaling {
             }
         }
     }
+
+    /// v ← W² v, cone by cone, in closed form (W² = η² (2 w̄ w̄ᵀ − J) on a second-order
+    /// cone).
+    fn apply_w2(&self, cones: &[Cone], v: &mut [f64]) {
+        for (k, cone) in cones.iter().enumerate() {
+            let eta2 = self.eta[k] * self.eta[k];
+            if !cone.soc {
+                v[cone.start] *= eta2;
+                continue;
+            }
+            let r = cone.start..cone.start + cone.dim;
+            let (w, v) = (&self.wbar[r.clone()], &mut v[r]);
+            let wv = 2.0 * dot(w, v);
+            v[0] = eta2 * (wv * w[0] - v[0]);
+            for k in 1..v.len() {
+                v[k] = eta2 * (wv * w[k] + v[k]);
+            }
+        }
+    }
 }
 
 /// v ← W v (or W⁻¹ v) for one second-order cone's scaling η, w̄.
@@ -553,6 +581,9 @@ struct GroupData {
     inverse: Option<nalgebra::SMatrix<f64, BLOCK, BLOCK>>,
     p: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
     q: V4,
+    /// For a square group, per cone: the cone and its first row in the group (W² is
+    /// block-diagonal over them).
+    square_cones: Vec<(usize, usize)>,
     /// Otherwise, where possible: a square part (rows that make G_g square, second-order
     /// cones first) and extra non-negative rows (a soft finger's second torsion row, a
     /// load's peak and limit rows), solved through a k × k Schur complement.
@@ -622,24 +653,6 @@ fn split(
         inverse,
         v,
     })
-}
-
-/// v ← W² v over a group's rows (in its cones' order).
-fn w2_group(cones: &[Cone], scaling: &Scaling, data: &GroupData, v: &mut [f64]) {
-    let mut offset = 0;
-    for &c in &data.cones {
-        let cone = cones[c];
-        let eta = scaling.eta[c];
-        let part = &mut v[offset..offset + cone.dim];
-        if cone.soc {
-            let w = &scaling.wbar[cone.start..cone.start + cone.dim];
-            soc_apply(eta, w, part, false);
-            soc_apply(eta, w, part, false);
-        } else {
-            part[0] *= eta * eta;
-        }
-        offset += cone.dim;
-    }
 }
 
 /// The Newton system's factorisation at one scaling.
@@ -756,33 +769,83 @@ enum GroupFactor<'a> {
 }
 
 /// W² over a group's square part (its rows in order for a square group, `Split::square`
-/// for a split one) as a matrix, and the extra rows' diagonal entries: W applied in closed
-/// form to unit vectors, once per iteration.
+/// for a split one) as a matrix, and the extra rows' diagonal entries, once per iteration.
+/// In closed form: W = η H(w̄) with H(w̄)² = 2 w̄ w̄ᵀ − J (J = diag(1, −1, …, −1)) for a
+/// second-order cone, w² for a non-negative row; the cones are the blocks of W², and every
+/// extra row is a non-negative cone of its own ([`split`] puts the second-order cones in
+/// the square part).
 fn square_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> (M4, V4) {
     let nv = data.nv;
-    let nr = data.rows.len();
     let (square, extra, k) = match &data.split {
         Some(sp) => (sp.square, sp.extra, sp.k),
         None => ([0, 1, 2, 3], [0; BLOCK], 0),
     };
+    // The group's rows: their cone, and their offset inside it.
+    let mut cone_of = [0usize; MAX_ROWS];
+    let mut first = [0usize; MAX_ROWS];
+    let mut row = 0;
+    for &c in &data.cones {
+        for i in row..row + cones[c].dim {
+            cone_of[i] = c;
+            first[i] = row;
+        }
+        row += cones[c].dim;
+    }
+    let entry = |i: usize, j: usize| -> f64 {
+        let c = cone_of[i];
+        if cone_of[j] != c {
+            return 0.0;
+        }
+        let eta2 = scaling.eta[c] * scaling.eta[c];
+        let cone = cones[c];
+        if !cone.soc {
+            return eta2;
+        }
+        let w = &scaling.wbar[cone.start..cone.start + cone.dim];
+        let (a, b) = (i - first[i], j - first[j]);
+        let j_ab = match (a, b) {
+            (0, 0) => 1.0,
+            _ if a == b => -1.0,
+            _ => 0.0,
+        };
+        eta2 * (2.0 * w[a] * w[b] - j_ab)
+    };
     let mut m = M4::zeros();
-    let mut omega = V4::zeros();
-    let mut full = [0.0; MAX_ROWS];
     for j in 0..nv {
-        full.iter_mut().for_each(|v| *v = 0.0);
-        full[square[j]] = 1.0;
-        w2_group(cones, scaling, data, &mut full[..nr]);
         for i in 0..nv {
-            m[(i, j)] = full[square[i]];
+            m[(i, j)] = entry(square[i], square[j]);
         }
     }
+    let mut omega = V4::zeros();
     for j in 0..k {
-        full.iter_mut().for_each(|v| *v = 0.0);
-        full[extra[j]] = 1.0;
-        w2_group(cones, scaling, data, &mut full[..nr]);
-        omega[j] = full[extra[j]];
+        omega[j] = entry(extra[j], extra[j]);
     }
     (m, omega)
+}
+
+/// W² over a square group's rows: [`square_w2`]'s closed form, written out cone by cone.
+fn square_group_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> M4 {
+    let mut m = M4::zeros();
+    for &(c, offset) in &data.square_cones {
+        let cone = cones[c];
+        let eta2 = scaling.eta[c] * scaling.eta[c];
+        if !cone.soc {
+            m[(offset, offset)] = eta2;
+            continue;
+        }
+        let w = &scaling.wbar[cone.start..cone.start + cone.dim];
+        for a in 0..cone.dim {
+            for b in 0..cone.dim {
+                let j = match (a, b) {
+                    (0, 0) => 1.0,
+                    _ if a == b => -1.0,
+                    _ => 0.0,
+                };
+                m[(offset + a, offset + b)] = eta2 * (2.0 * w[a] * w[b] - j);
+            }
+        }
+    }
+    m
 }
 
 type M4 = nalgebra::SMatrix<f64, BLOCK, BLOCK>;
@@ -870,7 +933,11 @@ impl<'a> Factor<'a> {
         w2s.clear();
         for data in &p.data {
             let nv = data.nv;
-            let (w2, omega) = square_w2(&p.cones, scaling, data);
+            let (w2, omega) = if data.inverse.is_some() {
+                (square_group_w2(&p.cones, scaling, data), V4::zeros())
+            } else {
+                square_w2(&p.cones, scaling, data)
+            };
             w2s.push((w2, omega));
             if let Some(inverse) = &data.inverse {
                 // −P_gᵀ W² P_g.
@@ -1115,8 +1182,7 @@ fn residual(
     }
     p.g_times(&step.dx, &mut s.gx);
     s.w2dz.copy_from_slice(&step.dz);
-    scaling.apply(&p.cones, &mut s.w2dz, false);
-    scaling.apply(&p.cones, &mut s.w2dz, false);
+    scaling.apply_w2(&p.cones, &mut s.w2dz);
     for (e, (b, (g, w))) in s.ez.iter_mut().zip(bz.iter().zip(s.gx.iter().zip(&s.w2dz))) {
         *e = b - g + w;
     }
@@ -1484,6 +1550,40 @@ mod tests {
         w.apply(&cones, &mut v, false);
         w.apply(&cones, &mut v, true);
         assert!((v[0] - 0.3).abs() < 1e-14 && (v[1] + 0.7).abs() < 1e-14);
+    }
+
+    #[test]
+    fn w2_in_closed_form_is_w_applied_twice() {
+        let cones = vec![
+            Cone {
+                start: 0,
+                dim: 3,
+                soc: true,
+            },
+            Cone {
+                start: 3,
+                dim: 1,
+                soc: false,
+            },
+        ];
+        let s = [2.0, 0.5, -1.2, 0.3];
+        let z = [1.5, -0.9, 0.3, 4.0];
+        let mut w = Scaling::default();
+        assert!(w.update(&cones, &s, &z));
+        let v = [0.3, -0.7, 1.1, 2.0];
+        let (mut twice, mut closed) = (v, v);
+        w.apply(&cones, &mut twice, false);
+        w.apply(&cones, &mut twice, false);
+        w.apply_w2(&cones, &mut closed);
+        for k in 0..4 {
+            assert!((twice[k] - closed[k]).abs() < 1e-13, "{twice:?} {closed:?}");
+        }
+        // W²z = s: the scaling's defining property, squared (W z = W⁻¹ s).
+        let mut wz = z;
+        w.apply_w2(&cones, &mut wz);
+        for k in 0..4 {
+            assert!((wz[k] - s[k]).abs() < 1e-13, "{wz:?} {s:?}");
+        }
     }
 
     #[test]
