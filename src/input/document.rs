@@ -25,7 +25,8 @@ pub enum Value<'a> {
     },
     Boolean(bool),
     Array(Vec<Node<'a>>),
-    /// Entries in the order written: key, the key's span, value.
+    /// Entries: key, the key's span, value. In key order from TOML (the toml crate's tables
+    /// are sorted), in the order written from JSON.
     Table(Vec<Entry<'a>>),
     /// Anything else (a TOML date, a JSON null), by its name for messages.
     Other(&'static str),
@@ -57,8 +58,18 @@ impl<'a> Node<'a> {
     }
 }
 
-/// A TOML document as a tree. Errors: TOML's message and span.
+/// A TOML document as a tree. Errors: TOML's message and span. Files in the subset grasp
+/// files are written in are read directly ([`super::subset`]); any other, and every file
+/// with an error, by the toml crate.
 pub fn from_toml(text: &str) -> Result<Node<'_>, (String, Option<Range<usize>>)> {
+    match super::subset::read(text) {
+        Some(doc) => Ok(doc),
+        None => from_toml_crate(text),
+    }
+}
+
+/// [`from_toml`] by the toml crate alone (entries in key order: its tables are sorted).
+pub fn from_toml_crate(text: &str) -> Result<Node<'_>, (String, Option<Range<usize>>)> {
     let doc = DeTable::parse(text).map_err(|e| (e.message().trim().to_string(), e.span()))?;
     Ok(Node {
         span: Some(doc.span()),

@@ -7,6 +7,7 @@
 //! never silently ignored.
 
 pub mod document;
+pub mod subset;
 pub mod write;
 
 use std::ops::Range;

@@ -11,6 +11,7 @@ mod conformance;
 mod draw;
 mod friction;
 mod geometry;
+mod input_subset;
 mod invariance;
 mod loads;
 mod quality;
