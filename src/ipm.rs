@@ -140,27 +140,40 @@ impl Problem {
         }
         let n_eq = eq_rows.len();
         let mut a = vec![0.0; n_eq * n];
-        // Sparse cone rows: (column, value).
-        let mut sparse: Vec<Vec<(usize, f64)>> = vec![Vec::new(); cone_rows.len()];
+        // Sparse cone rows, (column, value) in column order: row r is
+        // `entries[start[r]..start[r + 1]]`.
+        let mut start = vec![0usize; cone_rows.len() + 1];
+        for col in cols {
+            for &(r, v) in col {
+                if eq_of[r] == NONE && v != 0.0 {
+                    start[cone_of[r] + 1] += 1;
+                }
+            }
+        }
+        for r in 0..cone_rows.len() {
+            start[r + 1] += start[r];
+        }
+        let mut entries = vec![(0usize, 0.0f64); start[cone_rows.len()]];
+        let mut fill = start.clone();
         for (j, col) in cols.iter().enumerate() {
             for &(r, v) in col {
                 if eq_of[r] != NONE {
                     a[eq_of[r] * n + j] = v;
                 } else if v != 0.0 {
-                    sparse[cone_of[r]].push((j, v));
+                    entries[fill[cone_of[r]]] = (j, v);
+                    fill[cone_of[r]] += 1;
                 }
             }
         }
+        let sparse = |r: usize| &entries[start[r]..start[r + 1]];
         // Groups: the variables a cone's rows touch, the shared one aside. Cones that share a
         // variable share a group.
         let mut slot = vec![(NONE, NONE); shared];
         let mut groups: Vec<[usize; BLOCK]> = Vec::new();
         let mut cone_group = Vec::with_capacity(my_cones.len());
         for cone in &my_cones {
-            let rows = &sparse[cone.start..cone.start + cone.dim];
-            let vars = rows
-                .iter()
-                .flatten()
+            let vars = (cone.start..cone.start + cone.dim)
+                .flat_map(sparse)
                 .map(|&(j, _)| j)
                 .filter(|&j| j != shared);
             let mut group = NONE;
@@ -194,7 +207,7 @@ impl Problem {
         for (k, cone) in my_cones.iter().enumerate() {
             for r in cone.start..cone.start + cone.dim {
                 row_group[r] = cone_group[k];
-                for &(j, v) in &sparse[r] {
+                for &(j, v) in sparse(r) {
                     if j == shared {
                         g[r][BLOCK] += v;
                     } else {
@@ -213,13 +226,19 @@ impl Problem {
         let mut data = Vec::with_capacity(groups.len());
         for (cs, vars) in group_cones.iter().zip(&groups) {
             let nv = vars.iter().take_while(|&&j| j != NONE).count();
-            let rows: Vec<usize> = cs
-                .iter()
-                .flat_map(|&c| my_cones[c].start..my_cones[c].start + my_cones[c].dim)
-                .collect();
-            if rows.len() > MAX_ROWS || rows.len() < nv {
+            let n_rows: usize = cs.iter().map(|&c| my_cones[c].dim).sum();
+            if n_rows > MAX_ROWS || n_rows < nv {
                 return None;
             }
+            let mut row_list = Small::default();
+            let mut cone_list = Small::default();
+            for &c in cs {
+                cone_list.push(c);
+                for r in my_cones[c].start..my_cones[c].start + my_cones[c].dim {
+                    row_list.push(r);
+                }
+            }
+            let rows = row_list.as_slice();
             let gm = nalgebra::SMatrix::<f64, MAX_ROWS, BLOCK>::from_fn(|i, v| {
                 if i < rows.len() && v < nv {
                     g[rows[i]][v]
@@ -258,24 +277,15 @@ impl Problem {
                 (None, Some(sp)) => (sp.inverse.transpose() * am, V4::zeros()),
                 (None, None) => (Default::default(), V4::zeros()),
             };
-            let mut square_cones = Vec::new();
-            if inverse.is_some() {
-                let mut offset = 0;
-                for &c in cs {
-                    square_cones.push((c, offset));
-                    offset += my_cones[c].dim;
-                }
-            }
             data.push(GroupData {
                 nv,
-                rows,
-                cones: cs.clone(),
+                rows: row_list,
+                cones: cone_list,
                 g_shared,
                 a: am,
                 inverse,
                 p: pm,
                 q,
-                square_cones,
                 split,
             });
         }
@@ -564,13 +574,32 @@ type V4 = nalgebra::SVector<f64, BLOCK>;
 type VR = nalgebra::SVector<f64, MAX_ROWS>;
 type VT = nalgebra::SVector<f64, { MAX_EQ + 1 }>;
 
+/// A group's rows or cones, inline (a group has at most `MAX_ROWS` rows, each cone one or
+/// more): the groups are many small ones, and these are read every Newton step.
+#[derive(Debug, Clone, Copy, Default)]
+struct Small {
+    items: [usize; MAX_ROWS],
+    len: usize,
+}
+
+impl Small {
+    fn push(&mut self, v: usize) {
+        self.items[self.len] = v;
+        self.len += 1;
+    }
+
+    fn as_slice(&self) -> &[usize] {
+        &self.items[..self.len]
+    }
+}
+
 /// What a group's block needs that does not change between iterations.
 #[derive(Debug, Clone)]
 struct GroupData {
     nv: usize,
     /// Its cone rows (in cone order) and its cones.
-    rows: Vec<usize>,
-    cones: Vec<usize>,
+    rows: Small,
+    cones: Small,
     /// The shared variable's column of its rows.
     g_shared: VR,
     /// A over its entries, transposed (entry × equality row).
@@ -581,9 +610,6 @@ struct GroupData {
     inverse: Option<nalgebra::SMatrix<f64, BLOCK, BLOCK>>,
     p: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
     q: V4,
-    /// For a square group, per cone: the cone and its first row in the group (W² is
-    /// block-diagonal over them).
-    square_cones: Vec<(usize, usize)>,
     /// Otherwise, where possible: a square part (rows that make G_g square, second-order
     /// cones first) and extra non-negative rows (a soft finger's second torsion row, a
     /// load's peak and limit rows), solved through a k × k Schur complement.
@@ -784,7 +810,7 @@ fn square_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> (M4, V4) {
     let mut cone_of = [0usize; MAX_ROWS];
     let mut first = [0usize; MAX_ROWS];
     let mut row = 0;
-    for &c in &data.cones {
+    for &c in data.cones.as_slice() {
         for i in row..row + cones[c].dim {
             cone_of[i] = c;
             first[i] = row;
@@ -826,8 +852,11 @@ fn square_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> (M4, V4) {
 /// W² over a square group's rows: [`square_w2`]'s closed form, written out cone by cone.
 fn square_group_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> M4 {
     let mut m = M4::zeros();
-    for &(c, offset) in &data.square_cones {
+    let mut next = 0;
+    for &c in data.cones.as_slice() {
         let cone = cones[c];
+        let offset = next;
+        next += cone.dim;
         let eta2 = scaling.eta[c] * scaling.eta[c];
         if !cone.soc {
             m[(offset, offset)] = eta2;
@@ -1048,7 +1077,7 @@ impl<'a> Factor<'a> {
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
-            let r2 = VR::from_fn(|i, _| data.rows.get(i).map_or(0.0, |&r| bz[r]));
+            let r2 = VR::from_fn(|i, _| data.rows.as_slice().get(i).map_or(0.0, |&r| bz[r]));
             let (x, z) = match gf {
                 GroupFactor::Extra { split, schur, .. } => {
                     solve_split(data, split, schur, &self.w2[g].0, &r1, &r2)
@@ -1097,7 +1126,7 @@ impl<'a> Factor<'a> {
             for v in 0..data.nv {
                 out.dx[vars[v]] = x[v];
             }
-            for (i, &row) in data.rows.iter().enumerate() {
+            for (i, &row) in data.rows.as_slice().iter().enumerate() {
                 out.dz[row] = z[i];
             }
         }
