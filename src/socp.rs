@@ -95,7 +95,9 @@ impl Program {
         Program {
             n,
             q: vec![0.0; n],
-            cols: vec![Vec::new(); n],
+            // A force entry's column holds its balance rows (at most 7) and its cone's rows
+            // (at most 5): room for them from the start, not three reallocations each.
+            cols: (0..n).map(|_| Vec::with_capacity(12)).collect(),
             ..Program::default()
         }
     }
