@@ -76,10 +76,15 @@ impl InputError {
     }
 
     /// An error about `key`: the message is prefixed with the key path.
-    pub fn at_key(key: &str, span: Option<Range<usize>>, what: impl std::fmt::Display) -> Self {
+    pub fn at_key(
+        key: impl std::fmt::Display,
+        span: Option<Range<usize>>,
+        what: impl std::fmt::Display,
+    ) -> Self {
+        let key = key.to_string();
         InputError {
             message: format!("{key} {what}"),
-            key: Some(key.to_string()),
+            key: Some(key),
             span,
             line: None,
             column: None,

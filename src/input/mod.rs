@@ -10,6 +10,7 @@ pub mod document;
 pub mod subset;
 pub mod write;
 
+use std::fmt::Display;
 use std::ops::Range;
 use std::path::Path;
 
@@ -245,17 +246,17 @@ fn walk(
         let obj = table(v, "object")?;
         obj.check_keys(OBJECT_KEYS)?;
         if let Some(p) = obj.get("position") {
-            object_pose.translation = Translation3::from(ctx.point(p, &obj.key("position"))?);
+            object_pose.translation = Translation3::from(ctx.point(p, obj.key("position"))?);
         }
         if let Some(r) = ctx.orientation(&obj, false)? {
             object_pose.rotation = r;
         }
         if let Some(l) = obj.get("characteristic_length") {
-            characteristic_length = Some(positive(l, &obj.key("characteristic_length"))?);
+            characteristic_length = Some(positive(l, obj.key("characteristic_length"))?);
             length_span = l.span();
         }
         if let Some(v) = obj.get("shape") {
-            ctx.shape = Some(ctx.shape(v, &obj.key("shape"), base)?);
+            ctx.shape = Some(ctx.shape(v, obj.key("shape"), base)?);
         }
     }
 
@@ -315,7 +316,7 @@ fn walk(
             let e = expectations(&t, text, space.wrench_dim())?;
             if let (Some(_), None) = (e.min_force_closure_probability, &uncertainty) {
                 return Err(InputError::at_key(
-                    &t.key("min_force_closure_probability"),
+                    t.key("min_force_closure_probability"),
                     t.get("min_force_closure_probability")
                         .and_then(|v| v.span()),
                     "needs an [uncertainty] table to sample",
@@ -323,7 +324,7 @@ fn walk(
             }
             if let (Some(_), true) = (e.holds, loads.is_empty()) {
                 return Err(InputError::at_key(
-                    &t.key("holds"),
+                    t.key("holds"),
                     t.get("holds").and_then(|v| v.span()),
                     "needs at least one [[load]] to hold",
                 ));
@@ -365,10 +366,10 @@ impl Ctx<'_> {
         t.check_keys(CONTACT_KEYS)?;
         let name = t
             .get("name")
-            .map(|v| string(v, &t.key("name")))
+            .map(|v| string(v, t.key("name")))
             .transpose()?;
         let position = match t.get("position") {
-            Some(v) => self.point(v, &t.key("position"))?,
+            Some(v) => self.point(v, t.key("position"))?,
             None => return Err(t.missing("position", "a contact point")),
         };
         // `normal = "surface"`: the shape's inward normal there (set once the position is
@@ -377,7 +378,7 @@ impl Ctx<'_> {
             Some((v, Value::String(s))) if s == "surface" => Some(v),
             Some((v, Value::String(s))) => {
                 return Err(InputError::at_key(
-                    &t.key("normal"),
+                    t.key("normal"),
                     v.span(),
                     format!(
                         "must be an array of {} numbers (or \"surface\"), got \"{}\"",
@@ -397,7 +398,7 @@ impl Ctx<'_> {
                     .find_map(|k| t.get(k).map(|v| (k, v)))
                     .expect("an orientation key was given");
                 return Err(InputError::at_key(
-                    &t.key(k),
+                    t.key(k),
                     v.span(),
                     "conflicts with normal: give exactly one of normal, rotation or quaternion",
                 ));
@@ -421,7 +422,7 @@ impl Ctx<'_> {
             pose = object_pose.inverse() * pose;
             if !pose.translation.vector.iter().all(|x| x.is_finite()) {
                 return Err(InputError::at_key(
-                    &t.key("position"),
+                    t.key("position"),
                     t.get("position").and_then(|v| v.span()),
                     "is too far from object.position: their difference overflows",
                 ));
@@ -450,7 +451,7 @@ impl Ctx<'_> {
         defaults: Option<&Table>,
         type_key: &str,
     ) -> Result<(ContactModel, Option<f64>)> {
-        let lookup = |key: &str| lookup(t, defaults, key);
+        let lookup = |key: &'static str| lookup(t, defaults, key);
         let typed = t
             .get(type_key)
             .map(|v| (t.key(type_key), v))
@@ -464,10 +465,10 @@ impl Ctx<'_> {
                 ))
             }
             Some((key, v)) => {
-                let s = string(v, &key)?;
+                let s = string(v, key)?;
                 let kind = ContactType::parse(&s).ok_or_else(|| {
                     InputError::at_key(
-                        &key,
+                        key,
                         v.span(),
                         format!(
                             "must be one of \"frictionless\", \"point-with-friction\", \
@@ -478,7 +479,7 @@ impl Ctx<'_> {
                 })?;
                 if kind == ContactType::SoftFinger && self.space == Space::Planar {
                     return Err(InputError::at_key(
-                        &key,
+                        key,
                         v.span(),
                         "is \"soft-finger\", which does not exist in the plane \
                          (planar grasps allow \"frictionless\" or \"point-with-friction\")",
@@ -503,19 +504,19 @@ impl Ctx<'_> {
         let gamma = match (t.get("pad_radius"), t.get("gamma")) {
             (Some(_), Some(g)) => {
                 return Err(InputError::at_key(
-                    &t.key("gamma"),
+                    t.key("gamma"),
                     g.span(),
                     "conflicts with pad_radius: give one of them (γ = (2/3)·μ·pad_radius)",
                 ))
             }
             (Some(r), None) if kind.uses_gamma() => {
-                let radius = positive(r, &t.key("pad_radius"))?;
+                let radius = positive(r, t.key("pad_radius"))?;
                 let mu = mu.as_ref().map_or(0.0, |(_, _, mu)| *mu);
                 Some(2.0 / 3.0 * mu * radius)
             }
             (Some(r), None) => {
                 return Err(InputError::at_key(
-                    &t.key("pad_radius"),
+                    t.key("pad_radius"),
                     r.span(),
                     format!(
                         "has no meaning for a \"{}\" contact: remove it or change the type",
@@ -528,16 +529,16 @@ impl Ctx<'_> {
             }
         };
         let max_normal_force = lookup("max_normal_force")
-            .map(|(key, v)| positive(v, &key))
+            .map(|(key, v)| positive(v, key))
             .transpose()?;
         let model = ContactModel::new(self.space, kind, mu.map(|(_, _, x)| x), gamma)
-            .map_err(|why| InputError::at_key(&kind_key.0, kind_key.1, why))?;
+            .map_err(|why| InputError::at_key(kind_key.0, kind_key.1, why))?;
         Ok((model, max_normal_force))
     }
 
     /// `object.shape`: exactly one of `box = [x, y, z]` (full edge lengths), `sphere = r`,
     /// `cylinder = [r, length]` (axis z), `mesh = "file.obj"` (or .stl, relative to `base`).
-    fn shape(&self, v: &Node, key: &str, base: Option<&Path>) -> Result<Shape> {
+    fn shape(&self, v: &Node, key: impl Display + Copy, base: Option<&Path>) -> Result<Shape> {
         if self.space == Space::Planar {
             return Err(InputError::at_key(
                 key,
@@ -561,7 +562,7 @@ impl Ctx<'_> {
                 Ok(x)
             } else {
                 Err(InputError::at_key(
-                    &format!("{k}[{i}]"),
+                    format!("{k}[{i}]"),
                     value.span(),
                     format!("must be > 0, got {x}"),
                 ))
@@ -569,7 +570,7 @@ impl Ctx<'_> {
         };
         match kind {
             "box" => {
-                let size = vector(value, &k, 3)?;
+                let size = vector(value, k, 3)?;
                 for (i, &x) in size.iter().enumerate() {
                     positive_at(x, i)?;
                 }
@@ -578,23 +579,23 @@ impl Ctx<'_> {
                 })
             }
             "sphere" => Ok(Shape::Sphere {
-                radius: positive(value, &k)?,
+                radius: positive(value, k)?,
             }),
             "cylinder" => {
-                let v = vector(value, &k, 2)?;
+                let v = vector(value, k, 2)?;
                 Ok(Shape::Cylinder {
                     radius: positive_at(v[0], 0)?,
                     length: positive_at(v[1], 1)?,
                 })
             }
             _ => {
-                let path = string(value, &k)?;
+                let path = string(value, k)?;
                 let file = match base {
                     Some(dir) if Path::new(&path).is_relative() => dir.join(&path),
                     _ => Path::new(&path).to_path_buf(),
                 };
                 let mesh = geometry::Mesh::read(&path, &file).map_err(|why| {
-                    InputError::at_key(&k, value.span(), format!("(\"{path}\") {why}"))
+                    InputError::at_key(k, value.span(), format!("(\"{path}\") {why}"))
                 })?;
                 Ok(Shape::Mesh(std::sync::Arc::new(mesh)))
             }
@@ -606,7 +607,7 @@ impl Ctx<'_> {
     fn surface_normal(&self, t: &Table, v: &Node, at: &Vector3<f64>) -> Result<Rotation3<f64>> {
         let Some(shape) = &self.shape else {
             return Err(InputError::at_key(
-                &t.key("normal"),
+                t.key("normal"),
                 v.span(),
                 "is \"surface\", which needs object.shape (box, sphere, cylinder or mesh)",
             ));
@@ -615,7 +616,7 @@ impl Ctx<'_> {
         let allowed = geometry::SURFACE_TOLERANCE * shape.size();
         if distance > allowed {
             return Err(InputError::at_key(
-                &t.key("position"),
+                t.key("position"),
                 t.get("position").and_then(|v| v.span()),
                 format!(
                     "is {distance:e} from the {} surface (at most {allowed:e}, {:e} of its size, for normal = \"surface\")",
@@ -626,7 +627,7 @@ impl Ctx<'_> {
         }
         let Some(n) = normal else {
             return Err(InputError::at_key(
-                &t.key("position"),
+                t.key("position"),
                 t.get("position").and_then(|v| v.span()),
                 format!(
                     "lies where faces of the {} meet (an edge or a vertex), where the surface has no single normal: give the normal explicitly",
@@ -635,7 +636,7 @@ impl Ctx<'_> {
             ));
         };
         frames::frame_from_normal3([n.x, n.y, n.z])
-            .map_err(|why| InputError::at_key(&t.key("normal"), v.span(), why))
+            .map_err(|why| InputError::at_key(t.key("normal"), v.span(), why))
     }
 
     /// A `[[gripper]]` table: a parallel jaw closing on the object along its axis, two
@@ -650,7 +651,7 @@ impl Ctx<'_> {
         t.check_keys(GRIPPER_KEYS)?;
         let name = t
             .get("name")
-            .map(|v| string(v, &t.key("name")))
+            .map(|v| string(v, t.key("name")))
             .transpose()?;
         let label = name
             .as_ref()
@@ -659,10 +660,10 @@ impl Ctx<'_> {
         match t.get("type") {
             None => return Err(t.missing("type", "\"parallel-jaw\"")),
             Some(v) => {
-                let kind = string(v, &t.key("type"))?;
+                let kind = string(v, t.key("type"))?;
                 if kind != "parallel-jaw" {
                     return Err(InputError::at_key(
-                        &t.key("type"),
+                        t.key("type"),
                         v.span(),
                         format!("must be \"parallel-jaw\", got \"{kind}\""),
                     ));
@@ -677,15 +678,15 @@ impl Ctx<'_> {
             ));
         };
         let need = |key: &str, what: &str| t.get(key).ok_or_else(|| t.missing(key, what));
-        let center = self.point(need("center", "the jaws' midpoint")?, &t.key("center"))?;
+        let center = self.point(need("center", "the jaws' midpoint")?, t.key("center"))?;
         let axis_v = need("axis", "the closing axis")?;
-        let axis = vector(axis_v, &t.key("axis"), 3)?;
+        let axis = vector(axis_v, t.key("axis"), 3)?;
         let axis = crate::vector::try_unit(&axis)
             .map(Vector3::from_vec)
             .ok_or_else(|| {
-                InputError::at_key(&t.key("axis"), axis_v.span(), "must be a non-zero vector")
+                InputError::at_key(t.key("axis"), axis_v.span(), "must be a non-zero vector")
             })?;
-        let width = positive(need("width", "the opening, a length")?, &t.key("width"))?;
+        let width = positive(need("width", "the opening, a length")?, t.key("width"))?;
         let world = in_world_frame(t)?;
         let (center, axis) = if world {
             let inv = object_pose.inverse();
@@ -757,7 +758,7 @@ impl Ctx<'_> {
         let at = |i: usize, what: &str| {
             let t = &tables[i];
             InputError::at_key(
-                &t.key("position"),
+                t.key("position"),
                 t.get("position").and_then(|v| v.span()),
                 what,
             )
@@ -807,7 +808,7 @@ impl Ctx<'_> {
                 let (key, span) = lookup(&tables[i], defaults, "gamma")
                     .map_or((tables[i].key("gamma"), None), |(k, v)| (k, v.span()));
                 return Err(InputError::at_key(
-                    &key,
+                    key,
                     span,
                     format!(
                         "must be at most {:e} × the grasp's size max(ℓ, L) = {size:e} (larger torsional friction is not supported), got {gamma:e}",
@@ -823,12 +824,12 @@ impl Ctx<'_> {
         t.check_keys(LOAD_KEYS)?;
         let name = t
             .get("name")
-            .map(|v| string(v, &t.key("name")))
+            .map(|v| string(v, t.key("name")))
             .transpose()?;
         let p = self.space.wrench_dim();
         match (t.get("wrench"), t.get("mass")) {
             (Some(_), Some(m)) => Err(InputError::at_key(
-                &t.key("mass"),
+                t.key("mass"),
                 m.span(),
                 "cannot be given with wrench: a load is either a wrench or a mass",
             )),
@@ -836,14 +837,14 @@ impl Ctx<'_> {
                 for key in ["gravity", "center_of_mass"] {
                     if let Some(v) = t.get(key) {
                         return Err(InputError::at_key(
-                            &t.key(key),
+                            t.key(key),
                             v.span(),
                             "goes with mass, not with wrench",
                         ));
                     }
                 }
-                let wrench = vector(w, &t.key("wrench"), p)?;
-                load_size(&wrench, &t.key("wrench"), w)?;
+                let wrench = vector(w, t.key("wrench"), p)?;
+                load_size(&wrench, t.key("wrench"), w)?;
                 Ok(Load {
                     name,
                     wrench,
@@ -852,31 +853,31 @@ impl Ctx<'_> {
                 })
             }
             (None, Some(m)) => {
-                let mass = number(m, &t.key("mass"))?;
+                let mass = number(m, t.key("mass"))?;
                 if mass < 0.0 {
                     return Err(InputError::at_key(
-                        &t.key("mass"),
+                        t.key("mass"),
                         m.span(),
                         format!("must be ≥ 0, got {mass}"),
                     ));
                 }
                 let d = self.space.dim();
                 let g = match t.get("gravity") {
-                    Some(v) => to3(&vector(v, &t.key("gravity"), d)?),
+                    Some(v) => to3(&vector(v, t.key("gravity"), d)?),
                     None => match self.space {
                         Space::Spatial => Vector3::new(0.0, 0.0, -9.81),
                         Space::Planar => Vector3::new(0.0, -9.81, 0.0),
                     },
                 };
                 let c = match t.get("center_of_mass") {
-                    Some(v) => to3(&vector(v, &t.key("center_of_mass"), d)?),
+                    Some(v) => to3(&vector(v, t.key("center_of_mass"), d)?),
                     None => Vector3::zeros(),
                 };
                 // Gravity is given in the world frame; the wrench is wanted in the object frame.
                 let force = object_rotation.inverse() * (g * mass);
                 if !force.iter().all(|x| x.is_finite()) {
                     return Err(InputError::at_key(
-                        &t.key("mass"),
+                        t.key("mass"),
                         m.span(),
                         format!("{mass:e} times gravity overflows: the weight must be finite"),
                     ));
@@ -885,7 +886,7 @@ impl Ctx<'_> {
                 if !torque.iter().all(|x| x.is_finite()) {
                     let key = t.key("center_of_mass");
                     return Err(InputError::at_key(
-                        &key,
+                        key,
                         t.get("center_of_mass").and_then(|v| v.span()),
                         "is so far out that the weight's torque overflows",
                     ));
@@ -898,7 +899,7 @@ impl Ctx<'_> {
                     .iter()
                     .map(|&r| full[r] + 0.0)
                     .collect::<Vec<f64>>();
-                load_size(&wrench, &t.key("mass"), m)?;
+                load_size(&wrench, t.key("mass"), m)?;
                 Ok(Load {
                     name,
                     wrench,
@@ -916,7 +917,7 @@ impl Ctx<'_> {
     }
 
     /// A point: 3 numbers (planar: 2, embedded with z = 0).
-    fn point(&self, v: &Node, key: &str) -> Result<Vector3<f64>> {
+    fn point(&self, v: &Node, key: impl Display + Copy) -> Result<Vector3<f64>> {
         Ok(to3(&vector(v, key, self.space.dim())?))
     }
 
@@ -946,7 +947,7 @@ impl Ctx<'_> {
                     Space::Planar => "is for spatial grasps; a planar orientation is",
                 };
                 return Err(InputError::at_key(
-                    &t.key(key),
+                    t.key(key),
                     v.span(),
                     format!("{what} one of {}", allowed.join(", ")),
                 ));
@@ -960,7 +961,7 @@ impl Ctx<'_> {
         if given.len() > 1 {
             let (k, v) = given[1];
             return Err(InputError::at_key(
-                &t.key(k),
+                t.key(k),
                 v.span(),
                 format!(
                     "conflicts with {}: give exactly one of {}",
@@ -976,20 +977,20 @@ impl Ctx<'_> {
         let tol = self.settings.rotation_tolerance;
         let r = match (k, self.space) {
             ("normal", Space::Spatial) => {
-                let n = vector(v, &key, 3)?;
+                let n = vector(v, key, 3)?;
                 frames::frame_from_normal3([n[0], n[1], n[2]])
             }
             ("normal", Space::Planar) => {
-                let n = vector(v, &key, 2)?;
+                let n = vector(v, key, 2)?;
                 frames::frame_from_normal2([n[0], n[1]])
             }
             ("quaternion", _) => {
-                let q = vector(v, &key, 4)?;
+                let q = vector(v, key, 4)?;
                 frames::from_quaternion([q[0], q[1], q[2], q[3]])
             }
-            ("angle", _) => Ok(frames::from_angle(number(v, &key)?)),
+            ("angle", _) => Ok(frames::from_angle(number(v, key)?)),
             (_, Space::Spatial) => {
-                let m = matrix(v, &key, 3)?;
+                let m = matrix(v, key, 3)?;
                 frames::from_rows3(
                     [
                         [m[0][0], m[0][1], m[0][2]],
@@ -1000,12 +1001,12 @@ impl Ctx<'_> {
                 )
             }
             (_, Space::Planar) => {
-                let m = matrix(v, &key, 2)?;
+                let m = matrix(v, key, 2)?;
                 frames::from_rows2([[m[0][0], m[0][1]], [m[1][0], m[1][1]]], tol)
             }
         };
         r.map(Some)
-            .map_err(|why| InputError::at_key(&key, v.span(), why))
+            .map_err(|why| InputError::at_key(key, v.span(), why))
     }
 }
 
@@ -1014,7 +1015,7 @@ impl Ctx<'_> {
 /// underflow (theory §7).
 pub const LOAD_RANGE: std::ops::RangeInclusive<f64> = 1e-250..=1e250;
 
-fn load_size(wrench: &[f64], key: &str, v: &Node) -> Result<()> {
+fn load_size(wrench: &[f64], key: impl Display + Copy, v: &Node) -> Result<()> {
     let big = wrench.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
     if big == 0.0 || LOAD_RANGE.contains(&big) {
         return Ok(());
@@ -1033,17 +1034,17 @@ fn load_size(wrench: &[f64], key: &str, v: &Node) -> Result<()> {
 /// `mu` or `gamma`: required (> 0) where the contact type uses it; on the contact itself
 /// it is refused where the type does not (a default that does not apply is ignored).
 /// Returns the value with its key path and value, for range errors.
-fn coefficient<'a, 'i>(
-    t: &Table<'a, 'i>,
-    defaults: Option<&Table<'a, 'i>>,
-    key: &str,
+fn coefficient<'a, 'i, 'k>(
+    t: &'k Table<'a, 'i>,
+    defaults: Option<&'k Table<'a, 'i>>,
+    key: &'k str,
     needed: bool,
     kind: ContactType,
-) -> Result<Option<(String, &'a Node<'i>, f64)>> {
+) -> Result<Option<(KeyPath<'k>, &'a Node<'i>, f64)>> {
     if !needed {
         if let Some(v) = t.get(key) {
             return Err(InputError::at_key(
-                &t.key(key),
+                t.key(key),
                 v.span(),
                 format!(
                     "has no meaning for a \"{}\" contact: remove it or change the type",
@@ -1055,7 +1056,7 @@ fn coefficient<'a, 'i>(
     }
     match lookup(t, defaults, key) {
         Some((path, v)) => {
-            let x = positive(v, &path)?;
+            let x = positive(v, path)?;
             Ok(Some((path, v, x)))
         }
         None => {
@@ -1076,11 +1077,11 @@ fn coefficient<'a, 'i>(
 }
 
 /// A key set on the contact wins over `[defaults]`; returns its key path too.
-fn lookup<'a, 'i>(
-    t: &Table<'a, 'i>,
-    defaults: Option<&Table<'a, 'i>>,
-    key: &str,
-) -> Option<(String, &'a Node<'i>)> {
+fn lookup<'a, 'i, 'k>(
+    t: &'k Table<'a, 'i>,
+    defaults: Option<&'k Table<'a, 'i>>,
+    key: &'k str,
+) -> Option<(KeyPath<'k>, &'a Node<'i>)> {
     if let Some(v) = t.get(key) {
         return Some((t.key(key), v));
     }
@@ -1097,17 +1098,17 @@ fn expectations(t: &Table, text: Option<&str>, p: usize) -> Result<Expect> {
         ..Expect::default()
     };
     if let Some(v) = t.get("force_closure") {
-        e.force_closure = Some(boolean(v, &t.key("force_closure"))?);
+        e.force_closure = Some(boolean(v, t.key("force_closure"))?);
     }
     if let Some(v) = t.get("holds") {
-        e.holds = Some(boolean(v, &t.key("holds"))?);
+        e.holds = Some(boolean(v, t.key("holds"))?);
     }
     if let Some(v) = t.get("rank") {
         let key = t.key("rank");
-        let r = number(v, &key)?;
+        let r = number(v, key)?;
         if !(r >= 0.0 && r.fract() == 0.0 && r <= p as f64) {
             return Err(InputError::at_key(
-                &key,
+                key,
                 v.span(),
                 format!("must be a whole number from 0 to {p} (the wrench dimension), got {r}"),
             ));
@@ -1115,14 +1116,14 @@ fn expectations(t: &Table, text: Option<&str>, p: usize) -> Result<Expect> {
         e.rank = Some(r as usize);
     }
     if let Some(v) = t.get("min_margin") {
-        e.min_margin = Some(number(v, &t.key("min_margin"))?);
+        e.min_margin = Some(number(v, t.key("min_margin"))?);
     }
     if let Some(v) = t.get("min_epsilon") {
         let key = t.key("min_epsilon");
-        let x = number(v, &key)?;
+        let x = number(v, key)?;
         if x < 0.0 {
             return Err(InputError::at_key(
-                &key,
+                key,
                 v.span(),
                 format!("must be ≥ 0, got {x}"),
             ));
@@ -1130,14 +1131,14 @@ fn expectations(t: &Table, text: Option<&str>, p: usize) -> Result<Expect> {
         e.min_epsilon = Some(x);
     }
     if let Some(v) = t.get("max_friction_scale") {
-        e.max_friction_scale = Some(positive(v, &t.key("max_friction_scale"))?);
+        e.max_friction_scale = Some(positive(v, t.key("max_friction_scale"))?);
     }
     if let Some(v) = t.get("min_force_closure_probability") {
         let key = t.key("min_force_closure_probability");
-        let x = number(v, &key)?;
+        let x = number(v, key)?;
         if !(0.0..=1.0).contains(&x) {
             return Err(InputError::at_key(
-                &key,
+                key,
                 v.span(),
                 format!("must be a probability from 0 to 1, got {x}"),
             ));
@@ -1157,10 +1158,10 @@ fn uncertainty(t: &Table) -> Result<Uncertainty> {
         match t.get(key) {
             None => Ok(0.0),
             Some(v) => {
-                let x = number(v, &t.key(key))?;
+                let x = number(v, t.key(key))?;
                 if !(0.0..=largest).contains(&x) {
                     return Err(InputError::at_key(
-                        &t.key(key),
+                        t.key(key),
                         v.span(),
                         format!("must be from 0 to {largest:e} ({what}), got {x}"),
                     ));
@@ -1173,10 +1174,10 @@ fn uncertainty(t: &Table) -> Result<Uncertainty> {
         let Some(v) = t.get(key) else {
             return Ok(default);
         };
-        let x = number(v, &t.key(key))?;
+        let x = number(v, t.key(key))?;
         if x.fract() != 0.0 || x < *range.start() as f64 || x > *range.end() as f64 {
             return Err(InputError::at_key(
-                &t.key(key),
+                t.key(key),
                 v.span(),
                 format!(
                     "must be a whole number from {} to {}, got {x}",
@@ -1194,6 +1195,24 @@ fn uncertainty(t: &Table) -> Result<Uncertainty> {
         samples: whole("samples", 1000, 1..=MAX_SAMPLES)? as usize,
         seed: whole("seed", 0, 0..=(1 << 53))?,
     })
+}
+
+/// A key's path (`contact[2].mu`): its table's path and the key. Validation passes one to
+/// every check, and only a failing check writes it out.
+#[derive(Debug, Clone, Copy)]
+struct KeyPath<'k> {
+    path: &'k str,
+    key: &'k str,
+}
+
+impl std::fmt::Display for KeyPath<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        if self.path.is_empty() {
+            f.write_str(self.key)
+        } else {
+            write!(f, "{}.{}", self.path, self.key)
+        }
+    }
 }
 
 /// A table of the document with its key path, for keyed errors.
@@ -1223,17 +1242,17 @@ impl<'a, 'i> Table<'a, 'i> {
             .map(|(_, _, v)| *v)
     }
 
-    fn key(&self, key: &str) -> String {
-        if self.path.is_empty() {
-            key.to_string()
-        } else {
-            format!("{}.{key}", self.path)
+    /// The key path of `key` in this table, written out only if an error needs it.
+    fn key<'k>(&'k self, key: &'k str) -> KeyPath<'k> {
+        KeyPath {
+            path: &self.path,
+            key,
         }
     }
 
     fn missing(&self, key: &str, what: &str) -> InputError {
         InputError::at_key(
-            &self.key(key),
+            self.key(key),
             self.span.clone(),
             format!("is required: {what}"),
         )
@@ -1249,7 +1268,7 @@ impl<'a, 'i> Table<'a, 'i> {
                     format!("in {}", self.path)
                 };
                 let err = InputError::at_key(
-                    &self.key(k),
+                    self.key(k),
                     span.clone(),
                     format!(
                         "is not a known key{}; allowed {place}: {}",
@@ -1288,7 +1307,7 @@ fn suggestion(word: &str, allowed: &[&str]) -> String {
     }
 }
 
-fn type_error(v: &Node, key: &str, wanted: &str) -> InputError {
+fn type_error(v: &Node, key: impl Display + Copy, wanted: &str) -> InputError {
     InputError::at_key(
         key,
         v.span(),
@@ -1296,21 +1315,21 @@ fn type_error(v: &Node, key: &str, wanted: &str) -> InputError {
     )
 }
 
-fn string(v: &Node, key: &str) -> Result<String> {
+fn string(v: &Node, key: impl Display + Copy) -> Result<String> {
     match &v.value {
         Value::String(s) => Ok(s.to_string()),
         _ => Err(type_error(v, key, "a string")),
     }
 }
 
-fn boolean(v: &Node, key: &str) -> Result<bool> {
+fn boolean(v: &Node, key: impl Display + Copy) -> Result<bool> {
     match &v.value {
         Value::Boolean(b) => Ok(*b),
         _ => Err(type_error(v, key, "true or false")),
     }
 }
 
-fn table<'a, 'i>(v: &'a Node<'i>, key: &str) -> Result<Table<'a, 'i>> {
+fn table<'a, 'i>(v: &'a Node<'i>, key: impl Display + Copy) -> Result<Table<'a, 'i>> {
     match &v.value {
         Value::Table(t) => Ok(Table::new(t, key.to_string(), v.span())),
         _ => Err(type_error(v, key, "a table")),
@@ -1318,7 +1337,10 @@ fn table<'a, 'i>(v: &'a Node<'i>, key: &str) -> Result<Table<'a, 'i>> {
 }
 
 /// `[[contact]]` tables (or an inline array of tables), keyed `contact[i]` from 0.
-fn array_of_tables<'a, 'i>(v: &'a Node<'i>, key: &str) -> Result<Vec<Table<'a, 'i>>> {
+fn array_of_tables<'a, 'i>(
+    v: &'a Node<'i>,
+    key: impl Display + Copy,
+) -> Result<Vec<Table<'a, 'i>>> {
     let Value::Array(items) = &v.value else {
         return Err(type_error(
             v,
@@ -1334,7 +1356,7 @@ fn array_of_tables<'a, 'i>(v: &'a Node<'i>, key: &str) -> Result<Vec<Table<'a, '
 }
 
 /// A finite number (integers are accepted); NaN and infinity are refused.
-fn number(v: &Node, key: &str) -> Result<f64> {
+fn number(v: &Node, key: impl Display + Copy) -> Result<f64> {
     number_at(v, || key.to_string())
 }
 
@@ -1346,14 +1368,14 @@ fn number_at(v: &Node, key: impl Fn() -> String) -> Result<f64> {
     match value {
         Some(x) if x.is_finite() => Ok(*x),
         _ => Err(InputError::at_key(
-            &key(),
+            key(),
             v.span(),
             format!("must be a finite number, got {raw}"),
         )),
     }
 }
 
-fn positive(v: &Node, key: &str) -> Result<f64> {
+fn positive(v: &Node, key: impl Display + Copy) -> Result<f64> {
     let x = number(v, key)?;
     if x > 0.0 {
         Ok(x)
@@ -1367,7 +1389,7 @@ fn positive(v: &Node, key: &str) -> Result<f64> {
 }
 
 /// An array of exactly `n` numbers.
-fn vector(v: &Node, key: &str, n: usize) -> Result<Vec<f64>> {
+fn vector(v: &Node, key: impl Display + Copy, n: usize) -> Result<Vec<f64>> {
     let Value::Array(items) = &v.value else {
         return Err(type_error(v, key, &format!("an array of {n} numbers")));
     };
@@ -1386,7 +1408,7 @@ fn vector(v: &Node, key: &str, n: usize) -> Result<Vec<f64>> {
 }
 
 /// An n×n matrix written as n rows of n numbers.
-fn matrix(v: &Node, key: &str, n: usize) -> Result<Vec<Vec<f64>>> {
+fn matrix(v: &Node, key: impl Display + Copy, n: usize) -> Result<Vec<Vec<f64>>> {
     let wanted = format!("{n} rows of {n} numbers ({n}×{n}, row by row)");
     let Value::Array(rows) = &v.value else {
         return Err(type_error(v, key, &wanted));
@@ -1412,11 +1434,11 @@ fn to3(v: &[f64]) -> Vector3<f64> {
 fn in_world_frame(t: &Table) -> Result<bool> {
     match t.get("frame") {
         None => Ok(false),
-        Some(v) => match string(v, &t.key("frame"))?.as_str() {
+        Some(v) => match string(v, t.key("frame"))?.as_str() {
             "object" => Ok(false),
             "world" => Ok(true),
             other => Err(InputError::at_key(
-                &t.key("frame"),
+                t.key("frame"),
                 v.span(),
                 format!("must be \"object\" or \"world\", got \"{other}\""),
             )),
