@@ -718,6 +718,17 @@ impl Step {
         }
     }
 
+    /// Sized for `p`, zeroed.
+    fn fit(&mut self, p: &Problem) {
+        for (v, len) in [
+            (&mut self.dx, p.n),
+            (&mut self.dy, p.n_eq()),
+            (&mut self.dz, p.g.len()),
+        ] {
+            refit(v, len);
+        }
+    }
+
     /// self ← a + b, part by part.
     fn set_sum(&mut self, a: &Step, b: &Step) {
         for (out, (a, b)) in [
@@ -756,6 +767,25 @@ struct Residual {
 }
 
 impl Scratch {
+    /// Sized for `p`, zeroed.
+    fn fit(&mut self, p: &Problem) {
+        self.own.clear();
+        self.correction.fit(p);
+        self.next.fit(p);
+        let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
+        let r = &mut self.res;
+        for (v, len) in [
+            (&mut r.ex, n),
+            (&mut r.ey, n_eq),
+            (&mut r.ez, m),
+            (&mut r.t, n),
+            (&mut r.gx, m),
+            (&mut r.w2dz, m),
+        ] {
+            refit(v, len);
+        }
+    }
+
     fn new(p: &Problem) -> Scratch {
         let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
         Scratch {
@@ -1263,15 +1293,6 @@ fn interior(cones: &[Cone], u: &[f64]) -> bool {
     })
 }
 
-/// The identity of the cones' algebra (1 on each head).
-fn identity(cones: &[Cone], len: usize) -> Vec<f64> {
-    let mut e = vec![0.0; len];
-    for cone in cones {
-        e[cone.start] = 1.0;
-    }
-    e
-}
-
 /// u moved into the cones' interior: unchanged if it is inside, else shifted along the
 /// identity by 1 + how far outside it is.
 fn into_cones(cones: &[Cone], u: &mut [f64]) {
@@ -1302,8 +1323,73 @@ struct Best {
     at: u32,
 }
 
+/// Every vector one solve works in, kept per thread between solves: a batch solves
+/// thousands of programs of one size, and these are then allocated once, not per program.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    scratch: Option<Scratch>,
+    step: Option<Step>,
+    affine: Option<Step>,
+    /// Vectors of length n, n_eq and m (see [`Work::fit`]).
+    vectors: Vec<Vec<f64>>,
+}
+
+/// How many vectors of each length one solve uses.
+const N_VECTORS: usize = 3;
+const EQ_VECTORS: usize = 3;
+const M_VECTORS: usize = 18;
+
+impl Work {
+    /// Size everything for `p`, zeroed.
+    fn fit(&mut self, p: &Problem) {
+        let fit_step = |step: &mut Option<Step>| match step {
+            Some(st) => st.fit(p),
+            None => *step = Some(Step::zeros(p)),
+        };
+        fit_step(&mut self.step);
+        fit_step(&mut self.affine);
+        match &mut self.scratch {
+            Some(sc) => sc.fit(p),
+            None => self.scratch = Some(Scratch::new(p)),
+        }
+        let lengths = std::iter::repeat_n(p.n, N_VECTORS)
+            .chain(std::iter::repeat_n(p.n_eq(), EQ_VECTORS))
+            .chain(std::iter::repeat_n(p.g.len(), M_VECTORS));
+        self.vectors
+            .resize_with(N_VECTORS + EQ_VECTORS + M_VECTORS, Vec::new);
+        for (v, len) in self.vectors.iter_mut().zip(lengths) {
+            refit(v, len);
+        }
+    }
+}
+
+/// `v` as `len` zeros; a vector kept from a much larger program is shrunk, so that one huge
+/// file does not leave its memory held by every later solve.
+fn refit(v: &mut Vec<f64>, len: usize) {
+    v.clear();
+    if v.capacity() > 4 * len.max(1024) {
+        v.shrink_to(len);
+    }
+    v.resize(len, 0.0);
+}
+
+thread_local! {
+    static WORK: std::cell::RefCell<Work> = std::cell::RefCell::default();
+}
+
 /// Solve the program, or say why not (the caller then falls back to clarabel).
 pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Failure> {
+    WORK.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut work) => solve_in(prog, settings, &mut work),
+        Err(_) => solve_in(prog, settings, &mut Work::default()),
+    })
+}
+
+fn solve_in(
+    prog: &Program,
+    settings: &SolverSettings,
+    work: &mut Work,
+) -> Result<Solution, Failure> {
     let fail = |status: &str, iterations| Failure {
         status: format!("dedicated solver: {status}"),
         iterations,
@@ -1312,31 +1398,49 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
     // A tenth of clarabel's tolerance: where the two are compared, the difference is
     // clarabel's.
     let tol = 0.1 * settings.tolerance;
-    let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
+    let m = p.g.len();
     let cones = &p.cones;
     let degree = cones.len() as f64;
-    let mut scratch = Scratch::new(&p);
+    work.fit(&p);
+    let Work {
+        scratch: Some(scratch),
+        step: Some(step),
+        affine: Some(affine),
+        vectors,
+    } = work
+    else {
+        unreachable!("Work::fit fills every part")
+    };
+    let [zeros_n, rx, bx, zeros_eq, ry, by, zeros_m, wdz, e, rz, gx, bz, lambda, sds_a, ds_a, ll, cross, rc, dc, ds, sds, next_s, next_z, wdz_a] =
+        &mut vectors[..]
+    else {
+        unreachable!(
+            "Work::fit makes {} vectors",
+            N_VECTORS + EQ_VECTORS + M_VECTORS
+        )
+    };
     let mut factor = Factor::new(&p);
-    let (mut step, mut wdz) = (Step::zeros(&p), vec![0.0; m]);
 
     // Start (as CVXOPT's cone programs do): the least-squares points at W = I, pushed into
     // the cones.
+    for cone in cones {
+        e[cone.start] = 1.0;
+    }
     let mut scaling = Scaling {
         eta: vec![1.0; cones.len()],
-        wbar: identity(cones, m),
+        wbar: e.clone(),
     };
     if !factor.update(&p, &scaling) {
         return Err(fail("singular at the start", 0));
     }
-    let zeros_n = vec![0.0; n];
     factor.newton(
         &p,
         &scaling,
-        [&zeros_n, &p.b, &p.h],
+        [zeros_n, &p.b, &p.h],
         true,
-        &mut step,
-        &mut wdz,
-        &mut scratch,
+        step,
+        wdz,
+        scratch,
     );
     let mut x = step.dx.clone();
     let mut s: Vec<f64> = step.dz.iter().map(|v| -v).collect();
@@ -1347,31 +1451,21 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
         into_cones(cones, &mut s);
     }
     let minus_c: Vec<f64> = p.c.iter().map(|v| -v).collect();
-    let (zeros_eq, zeros_m) = (vec![0.0; n_eq], vec![0.0; m]);
     factor.newton(
         &p,
         &scaling,
-        [&minus_c, &zeros_eq, &zeros_m],
+        [&minus_c, zeros_eq, zeros_m],
         true,
-        &mut step,
-        &mut wdz,
-        &mut scratch,
+        step,
+        wdz,
+        scratch,
     );
     let mut y = step.dy.clone();
     let mut z = step.dz.clone();
     into_cones(cones, &mut z);
 
-    let e = identity(cones, m);
     let scale_p = 1.0 + norm_inf(&p.b).max(norm_inf(&p.h));
     let scale_d = 1.0 + norm_inf(&p.c);
-    // Every vector the iterations need, allocated once.
-    let buffer = |len| vec![0.0; len];
-    let (mut rx, mut ry, mut rz, mut gx) = (buffer(n), buffer(n_eq), buffer(m), buffer(m));
-    let (mut bx, mut by, mut bz) = (buffer(n), buffer(n_eq), buffer(m));
-    let (mut lambda, mut sds_a, mut ds_a) = (buffer(m), buffer(m), buffer(m));
-    let (mut ll, mut cross, mut rc, mut dc) = (buffer(m), buffer(m), buffer(m), buffer(m));
-    let (mut ds, mut sds, mut next_s, mut next_z) = (buffer(m), buffer(m), buffer(m), buffer(m));
-    let (mut affine, mut wdz_a) = (Step::zeros(&p), buffer(m));
     // The best iterate so far, by its worst measure: returned if the iterations stall
     // after reaching clarabel's own tolerance.
     let mut best: Option<Best> = None;
@@ -1398,19 +1492,19 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
     for it in 0..cap {
         // Residuals.
         rx.copy_from_slice(&p.c);
-        p.at_times_add(&y, &mut rx);
-        p.gt_times_add(&p.g, &z, &mut rx);
-        p.a_times(&x, &mut ry);
+        p.at_times_add(&y, rx);
+        p.gt_times_add(&p.g, &z, rx);
+        p.a_times(&x, ry);
         ry.iter_mut().zip(&p.b).for_each(|(r, b)| *r -= b);
-        p.g_times(&x, &mut gx);
+        p.g_times(&x, gx);
         for r in 0..m {
             rz[r] = gx[r] + s[r] - p.h[r];
         }
         let pcost = dot(&p.c, &x);
         let dcost = -dot(&p.b, &y) - dot(&p.h, &z);
         let gap = dot(&s, &z);
-        let pres = norm_inf(&ry).max(norm_inf(&rz)) / scale_p;
-        let dres = norm_inf(&rx) / scale_d;
+        let pres = norm_inf(ry).max(norm_inf(rz)) / scale_p;
+        let dres = norm_inf(rx) / scale_d;
         let gap_abs = (pcost - dcost).abs().max(gap);
         let rel_gap = gap_abs / (1.0 + pcost.abs().min(dcost.abs()));
         // Small margins are wanted to their own digits, not only to 1e-10 of 1.
@@ -1459,69 +1553,52 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
             return give_up(best, "singular Newton system", it);
         }
         lambda.copy_from_slice(&z);
-        scaling.apply(cones, &mut lambda, false);
+        scaling.apply(cones, lambda, false);
         let mu = gap / degree;
 
-        bx.iter_mut().zip(&rx).for_each(|(b, r)| *b = -r);
-        by.iter_mut().zip(&ry).for_each(|(b, r)| *b = -r);
+        bx.iter_mut().zip(rx.iter()).for_each(|(b, r)| *b = -r);
+        by.iter_mut().zip(ry.iter()).for_each(|(b, r)| *b = -r);
         // Predictor: complementarity target 0 (W dc = −s).
         for r in 0..m {
             bz[r] = -rz[r] + s[r];
         }
         // (The predictor only sets the centring and the second-order term: no refinement.)
-        factor.newton(
-            &p,
-            &scaling,
-            [&bx, &by, &bz],
-            false,
-            &mut affine,
-            &mut wdz_a,
-            &mut scratch,
-        );
+        factor.newton(&p, &scaling, [bx, by, bz], false, affine, wdz_a, scratch);
         // W⁻¹ ds = −λ − W dz.
         for r in 0..m {
             sds_a[r] = -lambda[r] - wdz_a[r];
         }
-        ds_a.copy_from_slice(&sds_a);
-        scaling.apply(cones, &mut ds_a, false);
-        let alpha_a =
-            max_step(cones, &lambda, &sds_a, 1.0).min(max_step(cones, &lambda, &wdz_a, 1.0));
+        ds_a.copy_from_slice(sds_a);
+        scaling.apply(cones, ds_a, false);
+        let alpha_a = max_step(cones, lambda, sds_a, 1.0).min(max_step(cones, lambda, wdz_a, 1.0));
         let affine_gap: f64 = (0..m)
             .map(|r| (s[r] + alpha_a * ds_a[r]) * (z[r] + alpha_a * affine.dz[r]))
             .sum();
         let sigma = (affine_gap / gap).clamp(0.0, 1.0).powi(3);
 
         // Corrector: λ∘λ + (W⁻¹ds)∘(W dz) − σμe, all over λ.
-        jordan(cones, &lambda, &lambda, &mut ll);
-        jordan(cones, &sds_a, &wdz_a, &mut cross);
+        jordan(cones, lambda, lambda, ll);
+        jordan(cones, sds_a, wdz_a, cross);
         for r in 0..m {
             rc[r] = -ll[r] - cross[r] + sigma * mu * e[r];
         }
-        jordan_solve(cones, &lambda, &rc, &mut dc);
+        jordan_solve(cones, lambda, rc, dc);
         // W dc, into ds for now.
-        ds.copy_from_slice(&dc);
-        scaling.apply(cones, &mut ds, false);
+        ds.copy_from_slice(dc);
+        scaling.apply(cones, ds, false);
         for r in 0..m {
             bz[r] = -rz[r] - ds[r];
         }
-        factor.newton(
-            &p,
-            &scaling,
-            [&bx, &by, &bz],
-            true,
-            &mut step,
-            &mut wdz,
-            &mut scratch,
-        );
+        factor.newton(&p, &scaling, [bx, by, bz], true, step, wdz, scratch);
         // ds = W (dc − W dz); the step to the boundary is measured at λ (well centred) in
         // scaled coordinates, on dc − W dz: W maps the cones onto themselves.
         for r in 0..m {
             sds[r] = dc[r] - wdz[r];
         }
-        ds.copy_from_slice(&sds);
-        scaling.apply(cones, &mut ds, false);
-        let mut alpha = (0.99 * max_step(cones, &lambda, &sds, f64::INFINITY))
-            .min(0.99 * max_step(cones, &lambda, &wdz, f64::INFINITY))
+        ds.copy_from_slice(sds);
+        scaling.apply(cones, ds, false);
+        let mut alpha = (0.99 * max_step(cones, lambda, sds, f64::INFINITY))
+            .min(0.99 * max_step(cones, lambda, wdz, f64::INFINITY))
             .min(1.0);
         // Rounding can still put a point on the boundary: step back until both are inside.
         loop {
@@ -1532,13 +1609,13 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<Solution, Fail
                 next_s[r] = s[r] + alpha * ds[r];
                 next_z[r] = z[r] + alpha * step.dz[r];
             }
-            if interior(cones, &next_s) && interior(cones, &next_z) {
+            if interior(cones, next_s) && interior(cones, next_z) {
                 break;
             }
             alpha *= 0.8;
         }
-        std::mem::swap(&mut s, &mut next_s);
-        std::mem::swap(&mut z, &mut next_z);
+        std::mem::swap(&mut s, next_s);
+        std::mem::swap(&mut z, next_z);
         x.iter_mut()
             .zip(&step.dx)
             .for_each(|(v, d)| *v += alpha * d);
@@ -1638,6 +1715,32 @@ mod tests {
         assert!((max_step(&cones, &u, &du, 10.0) - 1.0).abs() < 1e-15);
         let du = [1.0, 0.5, 0.0];
         assert_eq!(max_step(&cones, &u, &du, 10.0), 10.0);
+    }
+
+    /// A solve in a thread's kept vectors gives the same bits as one in fresh vectors, after
+    /// programs of other sizes.
+    #[test]
+    fn kept_vectors_change_nothing() {
+        let toy = |k: usize| {
+            let mut p = Program::new(k + 1);
+            p.set_cost(k, -1.0);
+            p.equal((0..k).map(|j| (j, 1.0 + j as f64)), 1.0);
+            for j in 0..k {
+                p.nonneg([(j, 1.0), (k, -1.0)], 0.0);
+            }
+            p
+        };
+        let settings = SolverSettings::default();
+        let fresh = solve_in(&toy(3), &settings, &mut Work::default()).unwrap();
+        for k in [9, 2, 3] {
+            solve(&toy(k), &settings).unwrap();
+        }
+        let kept = solve(&toy(3), &settings).unwrap();
+        assert_eq!(fresh.x, kept.x);
+        assert_eq!(fresh.z, kept.z);
+        assert_eq!(fresh.iterations, kept.iterations);
+        // s* = 1 / Σ (1 + j): every x_j = s.
+        assert!((kept.x[3] - 1.0 / 6.0).abs() < 1e-9, "{:?}", kept.x);
     }
 
     /// The toy margin of socp's tests: minimise −s subject to x + y = 1, x ≥ s, y ≥ s,
