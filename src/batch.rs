@@ -524,11 +524,15 @@ pub fn analyze(
         |job| {
             let analysed = Analysed::run(job, options);
             let record = analysed.record();
-            let line = if pretty {
-                serde_json::to_string_pretty(&record)
+            // Room for a four-contact report from the start (about 3.5 kB), not a string
+            // grown from 128 bytes by doubling.
+            let mut line = Vec::with_capacity(4096);
+            let written = if pretty {
+                serde_json::to_writer_pretty(&mut line, &record)
             } else {
-                serde_json::to_string(&record)
+                serde_json::to_writer(&mut line, &record)
             };
+            let line = written.map(|()| line);
             let human = match &record {
                 Record::Error(e) => Some(e.human()),
                 Record::Report(_) => None,
@@ -540,7 +544,8 @@ pub fn analyze(
                 bad = true;
                 let _ = writeln!(err, "{h}");
             }
-            writeln!(out, "{}", line?)
+            out.write_all(&line?)?;
+            out.write_all(b"\n")
         },
     )?;
     Ok(if bad {
