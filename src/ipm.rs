@@ -1451,11 +1451,14 @@ fn solve_in(
         into_cones(cones, &mut s);
     }
     let minus_c: Vec<f64> = p.c.iter().map(|v| -v).collect();
+    // The dual start is not refined: the iterations correct its residual, and refining it
+    // changed no answer on the corpus of tests/it/solver.rs (the primal one, refined,
+    // keeps the margin program exactly feasible; unrefined it doubled the worst error).
     factor.newton(
         &p,
         &scaling,
         [&minus_c, zeros_eq, zeros_m],
-        true,
+        false,
         step,
         wdz,
         scratch,
