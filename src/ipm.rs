@@ -702,7 +702,7 @@ struct Factor<'a> {
 }
 
 /// A Newton step's parts.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 struct Step {
     dx: Vec<f64>,
     dy: Vec<f64>,
@@ -710,14 +710,6 @@ struct Step {
 }
 
 impl Step {
-    fn zeros(p: &Problem) -> Step {
-        Step {
-            dx: vec![0.0; p.n],
-            dy: vec![0.0; p.n_eq()],
-            dz: vec![0.0; p.g.len()],
-        }
-    }
-
     /// Sized for `p`, zeroed.
     fn fit(&mut self, p: &Problem) {
         for (v, len) in [
@@ -743,9 +735,9 @@ impl Step {
     }
 }
 
-/// What the solves write and read between, allocated once per program: the iterations
-/// allocate nothing.
-#[derive(Debug, Clone)]
+/// What the solves write and read between, sized once per program (and kept in [`Work`]): the
+/// iterations allocate nothing.
+#[derive(Debug, Clone, Default)]
 struct Scratch {
     /// Per group, its response to its own right-hand side (dx, dz, and r₂).
     own: Vec<(V4, VR, VR)>,
@@ -756,7 +748,7 @@ struct Scratch {
 }
 
 /// The residual of a step, per block of rows, and its work vectors.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 struct Residual {
     ex: Vec<f64>,
     ey: Vec<f64>,
@@ -770,6 +762,7 @@ impl Scratch {
     /// Sized for `p`, zeroed.
     fn fit(&mut self, p: &Problem) {
         self.own.clear();
+        self.own.reserve(p.data.len());
         self.correction.fit(p);
         self.next.fit(p);
         let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
@@ -783,23 +776,6 @@ impl Scratch {
             (&mut r.w2dz, m),
         ] {
             refit(v, len);
-        }
-    }
-
-    fn new(p: &Problem) -> Scratch {
-        let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
-        Scratch {
-            own: Vec::with_capacity(p.data.len()),
-            correction: Step::zeros(p),
-            next: Step::zeros(p),
-            res: Residual {
-                ex: vec![0.0; n],
-                ey: vec![0.0; n_eq],
-                ez: vec![0.0; m],
-                t: vec![0.0; n],
-                gx: vec![0.0; m],
-                w2dz: vec![0.0; m],
-            },
         }
     }
 }
@@ -1327,9 +1303,9 @@ struct Best {
 /// thousands of programs of one size, and these are then allocated once, not per program.
 #[derive(Debug, Clone, Default)]
 struct Work {
-    scratch: Option<Scratch>,
-    step: Option<Step>,
-    affine: Option<Step>,
+    scratch: Scratch,
+    step: Step,
+    affine: Step,
     /// Vectors of length n, n_eq and m (see [`Work::fit`]).
     vectors: Vec<Vec<f64>>,
 }
@@ -1342,16 +1318,9 @@ const M_VECTORS: usize = 18;
 impl Work {
     /// Size everything for `p`, zeroed.
     fn fit(&mut self, p: &Problem) {
-        let fit_step = |step: &mut Option<Step>| match step {
-            Some(st) => st.fit(p),
-            None => *step = Some(Step::zeros(p)),
-        };
-        fit_step(&mut self.step);
-        fit_step(&mut self.affine);
-        match &mut self.scratch {
-            Some(sc) => sc.fit(p),
-            None => self.scratch = Some(Scratch::new(p)),
-        }
+        self.step.fit(p);
+        self.affine.fit(p);
+        self.scratch.fit(p);
         let lengths = std::iter::repeat_n(p.n, N_VECTORS)
             .chain(std::iter::repeat_n(p.n_eq(), EQ_VECTORS))
             .chain(std::iter::repeat_n(p.g.len(), M_VECTORS));
@@ -1403,14 +1372,11 @@ fn solve_in(
     let degree = cones.len() as f64;
     work.fit(&p);
     let Work {
-        scratch: Some(scratch),
-        step: Some(step),
-        affine: Some(affine),
+        scratch,
+        step,
+        affine,
         vectors,
-    } = work
-    else {
-        unreachable!("Work::fit fills every part")
-    };
+    } = work;
     let [zeros_n, rx, bx, zeros_eq, ry, by, zeros_m, wdz, e, rz, gx, bz, lambda, sds_a, ds_a, ll, cross, rc, dc, ds, sds, next_s, next_z, wdz_a] =
         &mut vectors[..]
     else {
