@@ -800,64 +800,16 @@ enum GroupFactor<'a> {
     },
 }
 
-/// W² over a group's square part (its rows in order for a square group, `Split::square`
-/// for a split one) as a matrix, and the extra rows' diagonal entries, once per iteration.
-/// In closed form: W = η H(w̄) with H(w̄)² = 2 w̄ w̄ᵀ − J (J = diag(1, −1, …, −1)) for a
-/// second-order cone, w² for a non-negative row; the cones are the blocks of W², and every
-/// extra row is a non-negative cone of its own ([`split`] puts the second-order cones in
-/// the square part).
-fn square_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> (M4, V4) {
-    let nv = data.nv;
-    let (square, extra, k) = match &data.split {
-        Some(sp) => (sp.square, sp.extra, sp.k),
-        None => ([0, 1, 2, 3], [0; BLOCK], 0),
-    };
-    // The group's rows: their cone, and their offset inside it.
-    let mut cone_of = [0usize; MAX_ROWS];
-    let mut first = [0usize; MAX_ROWS];
-    let mut row = 0;
-    for &c in data.cones.as_slice() {
-        for i in row..row + cones[c].dim {
-            cone_of[i] = c;
-            first[i] = row;
-        }
-        row += cones[c].dim;
-    }
-    let entry = |i: usize, j: usize| -> f64 {
-        let c = cone_of[i];
-        if cone_of[j] != c {
-            return 0.0;
-        }
-        let eta2 = scaling.eta[c] * scaling.eta[c];
-        let cone = cones[c];
-        if !cone.soc {
-            return eta2;
-        }
-        let w = &scaling.wbar[cone.start..cone.start + cone.dim];
-        let (a, b) = (i - first[i], j - first[j]);
-        let j_ab = match (a, b) {
-            (0, 0) => 1.0,
-            _ if a == b => -1.0,
-            _ => 0.0,
-        };
-        eta2 * (2.0 * w[a] * w[b] - j_ab)
-    };
-    let mut m = M4::zeros();
-    for j in 0..nv {
-        for i in 0..nv {
-            m[(i, j)] = entry(square[i], square[j]);
-        }
-    }
-    let mut omega = V4::zeros();
-    for j in 0..k {
-        omega[j] = entry(extra[j], extra[j]);
-    }
-    (m, omega)
-}
-
-/// W² over a square group's rows: [`square_w2`]'s closed form, written out cone by cone.
-fn square_group_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> M4 {
-    let mut m = M4::zeros();
+/// W² over a group's rows, cone by cone in closed form: W = η H(w̄) with
+/// H(w̄)² = 2 w̄ w̄ᵀ − J (J = diag(1, −1, …, −1)) for a second-order cone, w² for a
+/// non-negative row. W² is block-diagonal over the cones; `set(i, j, v)` receives each
+/// block's entries, by row in the group.
+fn group_w2(
+    cones: &[Cone],
+    scaling: &Scaling,
+    data: &GroupData,
+    mut set: impl FnMut(usize, usize, f64),
+) {
     let mut next = 0;
     for &c in data.cones.as_slice() {
         let cone = cones[c];
@@ -865,7 +817,7 @@ fn square_group_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> M4 {
         next += cone.dim;
         let eta2 = scaling.eta[c] * scaling.eta[c];
         if !cone.soc {
-            m[(offset, offset)] = eta2;
+            set(offset, offset, eta2);
             continue;
         }
         let w = &scaling.wbar[cone.start..cone.start + cone.dim];
@@ -876,10 +828,39 @@ fn square_group_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> M4 {
                     _ if a == b => -1.0,
                     _ => 0.0,
                 };
-                m[(offset + a, offset + b)] = eta2 * (2.0 * w[a] * w[b] - j);
+                set(offset + a, offset + b, eta2 * (2.0 * w[a] * w[b] - j));
             }
         }
     }
+}
+
+/// W² over a split group's square part (`Split::square`) as a matrix, and its extra rows'
+/// diagonal entries (each extra row is a non-negative cone of its own: [`split`] puts the
+/// second-order cones in the square part), once per iteration.
+fn split_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData, sp: &Split) -> (M4, V4) {
+    let mut full = [[0.0; MAX_ROWS]; MAX_ROWS];
+    group_w2(cones, scaling, data, |i, j, v| full[i][j] = v);
+    let m = M4::from_fn(|i, j| {
+        if i < data.nv && j < data.nv {
+            full[sp.square[i]][sp.square[j]]
+        } else {
+            0.0
+        }
+    });
+    let omega = V4::from_fn(|j, _| {
+        if j < sp.k {
+            full[sp.extra[j]][sp.extra[j]]
+        } else {
+            0.0
+        }
+    });
+    (m, omega)
+}
+
+/// W² over a square group's rows (in order) as a matrix.
+fn square_group_w2(cones: &[Cone], scaling: &Scaling, data: &GroupData) -> M4 {
+    let mut m = M4::zeros();
+    group_w2(cones, scaling, data, |i, j, v| m[(i, j)] = v);
     m
 }
 
@@ -968,10 +949,11 @@ impl<'a> Factor<'a> {
         w2s.clear();
         for data in &p.data {
             let nv = data.nv;
-            let (w2, omega) = if data.inverse.is_some() {
-                (square_group_w2(&p.cones, scaling, data), V4::zeros())
-            } else {
-                square_w2(&p.cones, scaling, data)
+            let (w2, omega) = match (&data.inverse, &data.split) {
+                (Some(_), _) => (square_group_w2(&p.cones, scaling, data), V4::zeros()),
+                (None, Some(sp)) => split_w2(&p.cones, scaling, data, sp),
+                // Neither square nor split: Problem::new refuses such groups.
+                (None, None) => return false,
             };
             w2s.push((w2, omega));
             if let Some(inverse) = &data.inverse {
