@@ -47,7 +47,7 @@ pub fn min_on_sphere(
 /// what it finds ([`SphereSearch::offer`]).
 pub struct SphereSearch {
     state: Incumbent,
-    heap: BinaryHeap<Cell>,
+    heap: Queue,
     /// The least bound among cells already finished (their bound meets the tolerance). The
     /// target only falls as `upper` falls, so a finished cell stays finished.
     finished: f64,
@@ -75,7 +75,7 @@ impl SphereSearch {
             rounding,
             anchor: None,
         };
-        let mut heap = BinaryHeap::new();
+        let mut heap = Queue::default();
         for axis in 0..p {
             for sign in [1.0, -1.0] {
                 let mut cell = Cell {
@@ -168,7 +168,7 @@ impl SphereSearch {
 
     /// The current bracket.
     pub fn bracket(&self) -> Bracket {
-        let waiting = self.heap.peek().map_or(f64::INFINITY, |c| c.lower);
+        let waiting = self.heap.least().unwrap_or(f64::INFINITY);
         let lower = waiting.min(self.finished) - self.state.rounding * self.state.reach;
         Bracket {
             lower: lower.min(self.state.upper),
@@ -193,18 +193,63 @@ struct Cell {
     anchor_round: u32,
 }
 
-impl PartialEq for Cell {
+/// The cells waiting to be split, least bound first. The heap orders small keys; the cells
+/// themselves stay put in a slab, since a heap moves its entries at every push and pop.
+#[derive(Default)]
+struct Queue {
+    heap: BinaryHeap<Waiting>,
+    slab: Vec<Cell>,
+    /// Slab slots free for reuse.
+    free: Vec<usize>,
+}
+
+impl Queue {
+    fn push(&mut self, cell: Cell) {
+        let lower = cell.lower;
+        let slot = match self.free.pop() {
+            Some(slot) => {
+                self.slab[slot] = cell;
+                slot
+            }
+            None => {
+                self.slab.push(cell);
+                self.slab.len() - 1
+            }
+        };
+        self.heap.push(Waiting { lower, slot });
+    }
+
+    fn pop(&mut self) -> Option<Cell> {
+        let Waiting { slot, .. } = self.heap.pop()?;
+        self.free.push(slot);
+        Some(self.slab[slot].clone())
+    }
+
+    /// The least bound waiting.
+    fn least(&self) -> Option<f64> {
+        self.heap.peek().map(|w| w.lower)
+    }
+}
+
+/// A waiting cell's bound and slot. Ordered by the bound alone, so the heap does the same
+/// comparisons, and pops in the same order, as one of the cells themselves would.
+struct Waiting {
+    lower: f64,
+    slot: usize,
+}
+
+impl PartialEq for Waiting {
     fn eq(&self, other: &Self) -> bool {
         self.cmp(other) == Ordering::Equal
     }
 }
-impl Eq for Cell {}
-impl PartialOrd for Cell {
+impl Eq for Waiting {}
+impl PartialOrd for Waiting {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
 }
-impl Ord for Cell {
+impl Ord for Waiting {
     /// Reversed, so the max-heap pops the least lower bound first.
     fn cmp(&self, other: &Self) -> Ordering {
         other.lower.total_cmp(&self.lower)
@@ -228,48 +273,80 @@ impl Cell {
     }
 
     /// For each w in `lines`, min over the box's corners v of w·v/‖v‖: a lower bound of
-    /// h(x)/‖x‖ on the cell when w ∈ W. One pass over the corners in Gray-code order, so
-    /// each step changes one coordinate (one add per line; the rounding this accumulates is
-    /// far below the allowance in [`SphereSearch::bracket`]).
+    /// h(x)/‖x‖ on the cell when w ∈ W. Corner c has free coordinate j at `hi` when bit j of
+    /// c is set, so the corners with bit j set are those without it plus one step: each
+    /// value is the lowest corner's plus at most p − 1 steps (the rounding is far below the
+    /// allowance in [`SphereSearch::bracket`]), and the passes have no branches.
     fn corner_mins<const L: usize>(&self, p: usize, lines: &[[f64; MAX_DIM]; L]) -> [f64; L] {
-        let m = p - 1;
-        // The free coordinates' indices in R^p, and each line's step when one flips.
-        let mut free = [0; MAX_DIM - 1];
+        // With the free dimension fixed at compile time every loop below unrolls.
+        match p {
+            6 => self.corner_mins_in::<L, 5, 32>(lines),
+            5 => self.corner_mins_in::<L, 4, 16>(lines),
+            4 => self.corner_mins_in::<L, 3, 8>(lines),
+            3 => self.corner_mins_in::<L, 2, 4>(lines),
+            _ => self.corner_mins_in::<L, 1, 2>(lines),
+        }
+    }
+
+    /// [`Cell::corner_mins`] with M = p − 1 free coordinates and C = 2^M corners.
+    fn corner_mins_in<const L: usize, const M: usize, const C: usize>(
+        &self,
+        lines: &[[f64; MAX_DIM]; L],
+    ) -> [f64; L] {
+        let mut free = [0; M];
         let mut j = 0;
-        for i in 0..p {
+        for i in 0..=M {
             if i != self.axis {
                 free[j] = i;
                 j += 1;
             }
         }
-        let mut value = [0.0; L];
-        for (v, w) in value.iter_mut().zip(lines) {
-            *v = w[self.axis] * self.sign + (0..m).map(|j| w[free[j]] * self.lo[j]).sum::<f64>();
+        // 1/‖v‖² at every corner.
+        let mut inv = [0.0; C];
+        inv[0] = 1.0 + (0..M).map(|j| self.lo[j] * self.lo[j]).sum::<f64>();
+        for j in 0..M {
+            let step = self.hi[j] * self.hi[j] - self.lo[j] * self.lo[j];
+            for c in 0..1 << j {
+                inv[c + (1 << j)] = inv[c] + step;
+            }
         }
-        let mut n2 = 1.0 + (0..m).map(|j| self.lo[j] * self.lo[j]).sum::<f64>();
-        let mut at_hi = [false; MAX_DIM - 1];
-        let mut best = [f64::INFINITY; L];
-        for step in 0usize..(1 << m) {
-            if step > 0 {
-                let j = step.trailing_zeros() as usize;
-                let (from, to) = if at_hi[j] {
-                    (self.hi[j], self.lo[j])
-                } else {
-                    (self.lo[j], self.hi[j])
-                };
-                at_hi[j] = !at_hi[j];
-                for (v, w) in value.iter_mut().zip(lines) {
-                    *v += w[free[j]] * (to - from);
+        for v in &mut inv {
+            *v = 1.0 / *v;
+        }
+        let mut out = [0.0; L];
+        for (o, w) in out.iter_mut().zip(lines) {
+            let mut value = [0.0; C];
+            value[0] =
+                w[self.axis] * self.sign + (0..M).map(|j| w[free[j]] * self.lo[j]).sum::<f64>();
+            for j in 0..M {
+                let step = w[free[j]] * (self.hi[j] - self.lo[j]);
+                for c in 0..1 << j {
+                    value[c + (1 << j)] = value[c] + step;
                 }
-                n2 += to * to - from * from;
             }
             // v/‖v‖ is ordered like v·|v|/‖v‖², which needs no square root per corner.
-            let inv = 1.0 / n2;
-            for (b, v) in best.iter_mut().zip(&value) {
-                *b = b.min(v * v.abs() * inv);
+            let mut best = f64::INFINITY;
+            for (v, i) in value.iter().zip(&inv) {
+                let t = v * v.abs() * i;
+                if t < best {
+                    best = t;
+                }
             }
+            *o = best.signum() * best.abs().sqrt();
         }
-        best.map(|t| t.signum() * t.abs().sqrt())
+        out
+    }
+
+    /// At least [`Cell::corner_mins`] of w past its rounding, when that is positive:
+    /// w·u at the cell's unit centre u. (The corner bound is the least of w·x/‖x‖ over the
+    /// whole cell when it is positive, see the module's comment.) A line whose probe is
+    /// below a positive bound already found cannot raise it, and its pass over the corners
+    /// is skipped.
+    fn probe(&self, p: usize, w: &[f64; MAX_DIM]) -> f64 {
+        let mut u = self.centre(p);
+        let len = u[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
+        u[..p].iter_mut().for_each(|v| *v /= len);
+        probe(w, &u)
     }
 
     /// Which face coordinate to halve: among the widest sides, the one along which the
@@ -298,6 +375,14 @@ impl Cell {
         }
         best.1
     }
+}
+
+/// w·u plus a margin past the corner bound's rounding: a pass rounds by a few dozen ulps of
+/// ‖w‖₁ (the corners lie in [−1, 1]^p and ‖v‖ ≥ 1); the margin is thousands of times that.
+fn probe(w: &[f64; MAX_DIM], u: &[f64; MAX_DIM]) -> f64 {
+    let wu: f64 = w.iter().zip(u).map(|(a, b)| a * b).sum();
+    let size: f64 = w.iter().map(|v| v.abs()).sum();
+    wu + 1e-12 * size
 }
 
 /// (a + b) / 2.
@@ -331,8 +416,13 @@ impl Incumbent {
     fn anchor_bound(&self, cell: &mut Cell) {
         if let Some(a) = &self.anchor {
             if cell.lower < self.target() {
-                let [anchored, mixed] = cell.corner_mins(self.p, &[*a, mean(a, &cell.w)]);
-                cell.lower = cell.lower.max(anchored).max(mixed);
+                let lines = [*a, mean(a, &cell.w)];
+                let hopeless =
+                    cell.lower > 0.0 && lines.iter().all(|w| cell.probe(self.p, w) < cell.lower);
+                if !hopeless {
+                    let [anchored, mixed] = cell.corner_mins(self.p, &lines);
+                    cell.lower = cell.lower.max(anchored).max(mixed);
+                }
             }
         }
     }
@@ -358,11 +448,23 @@ impl Incumbent {
         // With no parent, the cell's own point is bounded twice over; that costs nothing.
         let pw = parent.unwrap_or(&w);
         // Any convex combination of points of W is in W, so its linear function bounds h
-        // too; midpoints help where W has a vertex or an edge. The anchor (see `offer`) and
-        // its midpoint with the cell's point only bound: children do not inherit them.
-        let anchor = self.anchor.unwrap_or(w);
-        let [own, inherited, mixed, anchored, anchor_mixed] =
-            cell.corner_mins(p, &[w, *pw, mean(&w, pw), anchor, mean(&anchor, &w)]);
+        // too; midpoints help where W has a vertex or an edge.
+        let [own, inherited, mixed] = cell.corner_mins(p, &[w, *pw, mean(&w, pw)]);
+        let found = own.max(inherited).max(mixed);
+        // The anchor (see `offer`) and its midpoint with the cell's point only bound, and
+        // children do not inherit them. They seldom beat the cell's own lines, so they get
+        // their pass only when a probe says they might.
+        let [anchored, anchor_mixed] = match self.anchor {
+            Some(a) => {
+                let lines = [a, mean(&a, &w)];
+                if found > 0.0 && lines.iter().all(|l| probe(l, &u) < found) {
+                    [f64::NEG_INFINITY; 2]
+                } else {
+                    cell.corner_mins(p, &lines)
+                }
+            }
+            None => [own; 2],
+        };
         let mut best = (own, 0.0);
         for (v, l) in [(mixed, 0.5), (inherited, 1.0)] {
             if v > best.0 {
@@ -446,5 +548,134 @@ mod tests {
         let b = min_on_sphere(6, boxed([1.0, 2.0, 3.0, 1.5, 2.5, 1.2], 6), 1e-9, 500);
         assert!(b.queries <= 500);
         assert!(b.lower <= 1.0 && 1.0 <= b.upper);
+    }
+
+    /// Random cells of every face for wrench dimension p, and random points of W's kind:
+    /// `lift` added along the face's axis makes most bounds positive.
+    fn random_cells(p: usize, n: usize, lift: f64) -> Vec<(Cell, [f64; MAX_DIM])> {
+        use rand_chacha::rand_core::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(p as u64);
+        let mut normal = move || -> f64 { StandardNormal.sample(&mut rng) };
+        (0..n)
+            .map(|k| {
+                let (axis, sign) = (k % p, if k % 2 == 0 { 1.0 } else { -1.0 });
+                let mut cell = Cell {
+                    lower: 0.0,
+                    axis,
+                    sign,
+                    lo: [0.0; MAX_DIM - 1],
+                    hi: [0.0; MAX_DIM - 1],
+                    w: [0.0; MAX_DIM],
+                    anchor_round: 0,
+                };
+                for j in 0..p - 1 {
+                    let (a, b) = (normal().tanh(), normal().tanh());
+                    (cell.lo[j], cell.hi[j]) = (a.min(b), a.max(b));
+                }
+                let mut w = [0.0; MAX_DIM];
+                for (i, x) in w.iter_mut().enumerate().take(p) {
+                    *x = normal() + if i == axis { lift * sign } else { 0.0 };
+                }
+                (cell, w)
+            })
+            .collect()
+    }
+
+    /// The point of the cell's face with free coordinates `y`, and w·x/‖x‖ there.
+    fn ratio(cell: &Cell, p: usize, w: &[f64; MAX_DIM], y: &[f64]) -> f64 {
+        let mut x = [0.0; MAX_DIM];
+        let mut j = 0;
+        for (i, xi) in x.iter_mut().enumerate().take(p) {
+            if i == cell.axis {
+                *xi = cell.sign;
+            } else {
+                *xi = y[j];
+                j += 1;
+            }
+        }
+        let wx: f64 = w.iter().zip(&x).map(|(a, b)| a * b).sum();
+        wx / x.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    #[test]
+    fn corner_bounds_are_the_least_ratio_over_the_corners() {
+        for p in 2..=MAX_DIM {
+            for (cell, w) in random_cells(p, 300, 0.0) {
+                let lines = [w, mean(&w, &[1.0; MAX_DIM]), [0.5; MAX_DIM]];
+                let got = cell.corner_mins(p, &lines);
+                for (line, got) in lines.iter().zip(got) {
+                    let want = (0..1usize << (p - 1))
+                        .map(|c| {
+                            let y: Vec<f64> = (0..p - 1)
+                                .map(|j| {
+                                    if c >> j & 1 == 1 {
+                                        cell.hi[j]
+                                    } else {
+                                        cell.lo[j]
+                                    }
+                                })
+                                .collect();
+                            ratio(&cell, p, line, &y)
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    let size: f64 = line.iter().map(|v| v.abs()).sum();
+                    assert!(
+                        (got - want).abs() <= 1e-14 * size,
+                        "{p}: {got} against {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_positive_corner_bound_holds_inside_the_cell_and_under_the_probe() {
+        use rand_chacha::rand_core::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut positive = 0;
+        for p in 2..=MAX_DIM {
+            for (cell, w) in random_cells(p, 300, 3.0) {
+                let [bound] = cell.corner_mins(p, &[w]);
+                if bound <= 0.0 {
+                    continue;
+                }
+                positive += 1;
+                // Inside the cell (what the search relies on): never below the bound.
+                for _ in 0..20 {
+                    let y: Vec<f64> = (0..p - 1)
+                        .map(|j| {
+                            let t = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                            cell.lo[j] + t * (cell.hi[j] - cell.lo[j])
+                        })
+                        .collect();
+                    assert!(ratio(&cell, p, &w, &y) >= bound - 1e-14, "{p}");
+                }
+                // The probe, at the centre, is never below it: a skipped line cannot win.
+                assert!(cell.probe(p, &w) >= bound, "{p}");
+            }
+        }
+        assert!(positive > 1000, "{positive}");
+    }
+
+    #[test]
+    fn the_queue_gives_the_least_bound_first_and_every_cell_back() {
+        let mut queue = Queue::default();
+        let mut popped = Vec::new();
+        for (k, (mut cell, _)) in random_cells(6, 200, 0.0).into_iter().enumerate() {
+            // Ties included; pops interleaved with pushes, so slots are reused.
+            cell.lower = ((k * 37) % 50) as f64;
+            queue.push(cell);
+            if k % 3 == 0 {
+                popped.push(queue.pop().expect("one was pushed").lower);
+            }
+        }
+        let mut rest = Vec::new();
+        while let Some(cell) = queue.pop() {
+            rest.push(cell.lower);
+        }
+        assert!(queue.least().is_none());
+        assert_eq!(popped.len() + rest.len(), 200);
+        assert!(rest.windows(2).all(|w| w[0] <= w[1]), "{rest:?}");
     }
 }
