@@ -438,13 +438,23 @@ impl ContactModel {
     }
 }
 
-/// ‖(v[i] for i in t)‖ for at most two entries, without overflow (hypot).
+/// ‖(v[i] for i in t)‖ for at most two entries, without overflow or underflow: √(a² + b²)
+/// where that is exact to an ulp or so (ε's searches call this millions of times, and hypot
+/// costs ten times more), hypot outside that range.
 #[inline]
 fn tangential_norm(t: &[usize], v: &[f64]) -> f64 {
     match t {
         [] => 0.0,
         [i] => v[*i].abs(),
-        [i, j, ..] => v[*i].hypot(v[*j]),
+        [i, j, ..] => {
+            let (a, b) = (v[*i], v[*j]);
+            let s = a * a + b * b;
+            if (1e-290..1e290).contains(&s) {
+                s.sqrt()
+            } else {
+                a.hypot(b)
+            }
+        }
     }
 }
 
