@@ -300,7 +300,9 @@ impl Hull {
             }
         }
         // New facets meet each other across ridges through p: match them by vertex set.
-        let mut open: HashMap<[usize; MAX_DIM], (usize, usize)> = HashMap::new();
+        // (SipHash, the default, was 5 % of an ε_L∞ search.)
+        let mut open: HashMap<[usize; MAX_DIM], (usize, usize), foldhash::fast::FixedState> =
+            HashMap::default();
         for nf in 0..fresh.len() {
             for j in 0..d {
                 if fresh[nf].verts[j] == pi {
