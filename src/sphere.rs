@@ -30,7 +30,9 @@ pub struct Bracket {
 
 /// Brackets min over the unit sphere of the support function `h` (dimension 2 ≤ p ≤ 6)
 /// until upper − lower ≤ tol · upper, or until `max_queries` queries. `h(u)` returns h(u)
-/// and a point w of the set with w·u = h(u).
+/// and a point w of the set with w·u = h(u). The set must contain the origin (h ≥ 0, as
+/// every grasp wrench set does): the corner bounds rest on w·x − L‖x‖ being concave, which
+/// needs L ≥ 0.
 pub fn min_on_sphere(
     p: usize,
     mut h: impl FnMut(&[f64]) -> (f64, [f64; MAX_DIM]),
@@ -559,7 +561,7 @@ mod tests {
         let mut normal = move || -> f64 { StandardNormal.sample(&mut rng) };
         (0..n)
             .map(|k| {
-                let (axis, sign) = (k % p, if k % 2 == 0 { 1.0 } else { -1.0 });
+                let (axis, sign) = (k % p, if (k / p) % 2 == 0 { 1.0 } else { -1.0 });
                 let mut cell = Cell {
                     lower: 0.0,
                     axis,
