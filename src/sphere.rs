@@ -261,13 +261,18 @@ impl Ord for Waiting {
 impl Cell {
     /// The centre of the box, as a point of the cube face in R^p.
     fn centre(&self, p: usize) -> [f64; MAX_DIM] {
+        self.face_point(p, |j| 0.5 * (self.lo[j] + self.hi[j]))
+    }
+
+    /// The point of the cell's cube face in R^p whose j-th free coordinate is `free(j)`.
+    fn face_point(&self, p: usize, free: impl Fn(usize) -> f64) -> [f64; MAX_DIM] {
         let mut x = [0.0; MAX_DIM];
         let mut j = 0;
         for (i, xi) in x.iter_mut().enumerate().take(p) {
             if i == self.axis {
                 *xi = self.sign;
             } else {
-                *xi = 0.5 * (self.lo[j] + self.hi[j]);
+                *xi = free(j);
                 j += 1;
             }
         }
@@ -561,7 +566,7 @@ mod tests {
         let mut normal = move || -> f64 { StandardNormal.sample(&mut rng) };
         (0..n)
             .map(|k| {
-                let (axis, sign) = (k % p, if (k / p) % 2 == 0 { 1.0 } else { -1.0 });
+                let (axis, sign) = (k % p, if (k / p).is_multiple_of(2) { 1.0 } else { -1.0 });
                 let mut cell = Cell {
                     lower: 0.0,
                     axis,
@@ -586,16 +591,7 @@ mod tests {
 
     /// The point of the cell's face with free coordinates `y`, and w·x/‖x‖ there.
     fn ratio(cell: &Cell, p: usize, w: &[f64; MAX_DIM], y: &[f64]) -> f64 {
-        let mut x = [0.0; MAX_DIM];
-        let mut j = 0;
-        for (i, xi) in x.iter_mut().enumerate().take(p) {
-            if i == cell.axis {
-                *xi = cell.sign;
-            } else {
-                *xi = y[j];
-                j += 1;
-            }
-        }
+        let x = cell.face_point(p, |j| y[j]);
         let wx: f64 = w.iter().zip(&x).map(|(a, b)| a * b).sum();
         wx / x.iter().map(|v| v * v).sum::<f64>().sqrt()
     }
