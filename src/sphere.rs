@@ -264,6 +264,14 @@ impl Cell {
         self.face_point(p, |j| 0.5 * (self.lo[j] + self.hi[j]))
     }
 
+    /// The direction of the box's centre, a unit vector: where the cell is queried.
+    fn unit_centre(&self, p: usize) -> [f64; MAX_DIM] {
+        let mut u = self.centre(p);
+        let len = u[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
+        u[..p].iter_mut().for_each(|v| *v /= len);
+        u
+    }
+
     /// The point of the cell's cube face in R^p whose j-th free coordinate is `free(j)`.
     fn face_point(&self, p: usize, free: impl Fn(usize) -> f64) -> [f64; MAX_DIM] {
         let mut x = [0.0; MAX_DIM];
@@ -350,10 +358,7 @@ impl Cell {
     /// below a positive bound already found cannot raise it, and its pass over the corners
     /// is skipped.
     fn probe(&self, p: usize, w: &[f64; MAX_DIM]) -> f64 {
-        let mut u = self.centre(p);
-        let len = u[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
-        u[..p].iter_mut().for_each(|v| *v /= len);
-        probe(w, &u)
+        probe(w, &self.unit_centre(p))
     }
 
     /// Which face coordinate to halve: among the widest sides, the one along which the
@@ -442,9 +447,7 @@ impl Incumbent {
         parent: Option<&[f64; MAX_DIM]>,
     ) {
         let p = self.p;
-        let mut u = cell.centre(p);
-        let len = u[..p].iter().map(|v| v * v).sum::<f64>().sqrt();
-        u[..p].iter_mut().for_each(|v| *v /= len);
+        let u = cell.unit_centre(p);
         let (value, w) = h(&u[..p]);
         self.queries += 1;
         self.reach = self.reach.max(w.iter().map(|v| v.abs()).sum());
