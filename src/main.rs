@@ -25,7 +25,7 @@ Example:
   normal = [0.0, -1.0, 0.0]
 
   $ grasp analyze pinch.toml | jq -c '{rank, force_closure, margin: .closure.margin}'
-  {\"rank\":6,\"force_closure\":true,\"margin\":0.10000000008111731}
+  {\"rank\":6,\"force_closure\":true,\"margin\":0.09999999999901087}
 
   The margin is γ/(2L) = 0.1 (theory §4, L = 1): squeezing with normal force 1/2 per
   finger leaves torsional friction γ·1/2 to spare.
@@ -103,8 +103,8 @@ file written (a line on stderr each), or a usage error.";
 
 #[derive(clap::Args)]
 struct ContactsArgs {
-    /// Grasp files and directories (searched recursively for *.toml and JSON Lines); `-`
-    /// reads one file from standard input
+    /// Grasp files and directories (searched recursively for *.toml, *.jsonl and *.ndjson);
+    /// `-` reads one file from standard input
     #[arg(required = true, value_name = "PATH")]
     paths: Vec<OsString>,
     /// Write one file per grasp into DIR (created if missing; NAME.toml after the input,
@@ -171,8 +171,8 @@ enum ViewName {
 
 #[derive(clap::Args)]
 struct CheckArgs {
-    /// Grasp files and directories (searched recursively for *.toml); `-` reads one file
-    /// from standard input
+    /// Grasp files and directories (searched recursively for *.toml, *.jsonl and *.ndjson);
+    /// `-` reads one file from standard input
     #[arg(required = true, value_name = "PATH")]
     paths: Vec<OsString>,
     /// Report format
@@ -273,8 +273,8 @@ impl From<FormatName> for Format {
 
 #[derive(clap::Args)]
 struct AnalyzeArgs {
-    /// Grasp files (TOML) and directories (searched recursively for *.toml); `-` reads one
-    /// file from standard input
+    /// Grasp files and directories (searched recursively for *.toml, *.jsonl and *.ndjson);
+    /// `-` reads one file from standard input
     #[arg(required = true, value_name = "PATH")]
     paths: Vec<OsString>,
     /// Indent the JSON (one object per file, still in input order)

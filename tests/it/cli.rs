@@ -128,17 +128,79 @@ fn help_shows_a_worked_example_and_version_works() {
         .starts_with("grasp "));
 }
 
+/// `$ command` then what it printed, shown in `--help` or the README, is what the tool prints
+/// now, to the last digit (a solver change moves the margins' last digits). Numbers as f64:
+/// jq prints 0.0 as 0.
+fn shown_output_after(text: &str, command: &str) -> serde_json::Value {
+    let mut lines = text.lines().skip_while(|l| l.trim() != command);
+    assert!(lines.next().is_some(), "`{command}` is shown");
+    as_f64(serde_json::from_str(lines.next().expect("its output follows").trim()).unwrap())
+}
+
+fn as_f64(v: serde_json::Value) -> serde_json::Value {
+    use serde_json::Value;
+    match v {
+        Value::Number(n) => serde_json::json!(n.as_f64().unwrap()),
+        Value::Array(a) => Value::Array(a.into_iter().map(as_f64).collect()),
+        Value::Object(o) => Value::Object(o.into_iter().map(|(k, v)| (k, as_f64(v))).collect()),
+        other => other,
+    }
+}
+
 #[test]
 fn the_help_example_is_true() {
-    // The example in --help claims rank 6, force-closure and margin 0.1 for that pinch.
-    let text = "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 0.2\n[[contact]]\nposition = [0.0, -1.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n[[contact]]\nposition = [0.0, 1.0, 0.0]\nnormal = [0.0, -1.0, 0.0]\n";
+    let help = grasp().arg("--help").assert().success();
+    let help = String::from_utf8(help.get_output().stdout.clone()).unwrap();
+    // The file shown by `$ cat pinch.toml`, up to the blank line.
+    let file: String = help
+        .lines()
+        .skip_while(|l| l.trim() != "$ cat pinch.toml")
+        .skip(1)
+        .take_while(|l| !l.trim().is_empty())
+        .map(|l| format!("{}\n", l.trim()))
+        .collect();
+    assert!(file.contains("[[contact]]"), "{help}");
     let out = grasp()
         .args(["analyze", "-"])
-        .write_stdin(text)
+        .write_stdin(file)
         .assert()
         .success();
-    let rec: Rec = serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap();
-    assert_eq!(rec.rank, 6);
-    assert!(rec.force_closure);
-    assert!((rec.closure.margin.unwrap() - 0.1).abs() < 1e-6);
+    let rec: serde_json::Value = serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap();
+    let now = as_f64(serde_json::json!({
+        "rank": rec["rank"],
+        "force_closure": rec["force_closure"],
+        "margin": rec["closure"]["margin"],
+    }));
+    let shown = shown_output_after(
+        &help,
+        "$ grasp analyze pinch.toml | jq -c '{rank, force_closure, margin: .closure.margin}'",
+    );
+    assert_eq!(shown, now, "the --help example (src/main.rs) is stale");
+    // And what it claims: rank 6, force closure, margin γ/(2L) = 0.1 (theory §4, L = 1).
+    assert_eq!(now["rank"], 6.0);
+    assert_eq!(now["force_closure"], true);
+    assert!((now["margin"].as_f64().unwrap() - 0.1).abs() < 1e-6);
+}
+
+#[test]
+fn the_readme_first_example_is_true() {
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    let out = grasp()
+        .args(["analyze", "grasps/box-point-contacts.toml"])
+        .assert()
+        .success();
+    let rec: serde_json::Value = serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap();
+    let now = as_f64(serde_json::json!({
+        "rank": rec["rank"],
+        "force_closure": rec["force_closure"],
+        "closure": rec["closure"],
+    }));
+    let shown = shown_output_after(
+        &readme,
+        "$ grasp analyze grasps/box-point-contacts.toml | jq -c '{rank, force_closure, closure}'",
+    );
+    assert_eq!(
+        shown, now,
+        "the README's first example (\"A first look\") is stale"
+    );
 }
