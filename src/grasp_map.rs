@@ -376,6 +376,14 @@ impl Svd {
         out
     }
 
+    /// An orthonormal basis of the directions orthogonal to the range: the left singular
+    /// vectors past `rank(tol)`.
+    pub fn left_null_basis(&self, tol: f64) -> Vec<Vec<f64>> {
+        (self.rank(tol)..self.u.ncols())
+            .map(|j| self.u.column(j).iter().copied().collect())
+            .collect()
+    }
+
     /// A unit vector w with G_cᵀ w ≈ 0: the left singular vector of the least σ.
     pub fn left_null(&self) -> Vec<f64> {
         let p = self.u.nrows();

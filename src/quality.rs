@@ -255,7 +255,7 @@ pub fn epsilon(
     let mut share = 256 * per_query;
     loop {
         let progress = (cells.queries(), poly.steps);
-        let (e, _) = poly.bracket();
+        let e = poly.bracket();
         cells.offer(e.upper, &e.weakest_wrench, poly.foot());
         let queries = (cells.queries() + share / per_query).min(options.max_queries);
         if cells.run(&mut h, queries) {
@@ -276,7 +276,7 @@ pub fn epsilon(
         }
         share *= 2;
     }
-    let (e, _) = poly.bracket();
+    let e = poly.bracket();
     let b = cells.bracket();
     let (upper, weakest_wrench) = if e.upper < b.upper {
         (e.upper, e.weakest_wrench)
@@ -335,7 +335,8 @@ pub fn epsilon_by_cells(
 /// below, and querying that facet's normal bounds it from above and adds a point.
 struct Polytope<'a> {
     support: SupportFn<'a>,
-    /// None when the support points do not span the space (W is flat: ε = 0).
+    /// None when the support points found do not span the space (then the polytope bounds
+    /// nothing, [`Polytope::new`]).
     hull: Option<Hull>,
     upper: f64,
     weakest: Vec<f64>,
@@ -347,7 +348,13 @@ struct Polytope<'a> {
 }
 
 impl<'a> Polytope<'a> {
-    /// Starts from the support points along ±e_j, then along ±e_i ± e_j if those are flat.
+    /// Starts from the support points along ±e_j, then along ±e_i ± e_j if those do not
+    /// span, then along both ways of every direction normal to their affine hull until they
+    /// do. ε is asked only of force-closure grasps, whose W holds a ball about the origin,
+    /// so such a direction always has a support point off that hull (the coarse directions
+    /// miss a vertex whose normal cone is thin: a frictionless set, a very wide cone). If
+    /// the points still do not span (to the coplanarity tolerance), there is no polytope,
+    /// and the sphere search alone bounds ε.
     fn new(
         map: &'a GraspMap,
         sections: Sections,
@@ -386,7 +393,28 @@ impl<'a> Polytope<'a> {
                     }
                 }
             }
-            poly.hull = Hull::with_tolerance(p, points, coplanarity);
+            poly.hull = Hull::with_tolerance(p, points.clone(), coplanarity);
+        }
+        for _ in 0..p {
+            if poly.hull.is_some() {
+                break;
+            }
+            let base = points[0].clone();
+            let spread =
+                nalgebra::DMatrix::from_fn(p, points.len() - 1, |r, c| points[c + 1][r] - base[r]);
+            let normals = match crate::grasp_map::Svd::of(&spread) {
+                Some(svd) => svd.left_null_basis(coplanarity),
+                None => Vec::new(),
+            };
+            if normals.is_empty() {
+                break;
+            }
+            for n in normals {
+                let minus: Vec<f64> = n.iter().map(|x| -x).collect();
+                points.push(poly.query(n));
+                points.push(poly.query(minus));
+            }
+            poly.hull = Hull::with_tolerance(p, points.clone(), coplanarity);
         }
         poly
     }
@@ -415,10 +443,10 @@ impl<'a> Polytope<'a> {
         self.steps * per_query + facets * per_facet
     }
 
-    /// Whether the bracket meets the tolerance (or W is flat, ε = 0).
+    /// Whether the bracket meets the tolerance.
     fn met(&mut self) -> bool {
-        let (e, flat) = self.bracket();
-        flat || e.upper - e.lower <= self.tol * e.upper
+        let e = self.bracket();
+        e.upper - e.lower <= self.tol * e.upper
     }
 
     /// Refines until finished, `max_steps` steps in all, or `max_work` work units.
@@ -461,28 +489,23 @@ impl<'a> Polytope<'a> {
         Some(q)
     }
 
-    /// The bracket so far, and whether W is flat.
-    fn bracket(&mut self) -> (Epsilon, bool) {
-        let Some(hull) = self.hull.as_mut() else {
-            let flat = Epsilon {
-                value: 0.0,
-                lower: 0.0,
-                upper: 0.0,
-                weakest_wrench: self.weakest.clone(),
-            };
-            return (flat, true);
-        };
-        let lower = hull.nearest_facet().map_or(0.0, |(_, _, o)| o.max(0.0));
-        let e = Epsilon {
+    /// The bracket so far: without a hull, no lower bound but 0 (W is never assumed flat:
+    /// its points may just not have been found), and the least support value queried.
+    fn bracket(&mut self) -> Epsilon {
+        let lower = self
+            .hull
+            .as_mut()
+            .and_then(|h| h.nearest_facet())
+            .map_or(0.0, |(_, _, o)| o.max(0.0));
+        Epsilon {
             value: self.upper,
             lower: lower.min(self.upper),
             upper: self.upper,
             weakest_wrench: self.weakest.clone(),
-        };
-        (e, false)
+        }
     }
 
     fn epsilon(&mut self) -> Epsilon {
-        self.bracket().0
+        self.bracket()
     }
 }

@@ -502,3 +502,190 @@ mu = 0.1887600284884851
     let cells = epsilon_by_cells(&map, Sections::Exact, Norm::L1, 1e-2, 1_000_000);
     assert_overlap(&e, &cells, "stalled polytope");
 }
+
+/// ε of a polytope in 3-D, exactly and without a hull: every facet normal is the cross
+/// product of two of the facet's edges, h at a facet normal is that facet's distance from
+/// the origin, and no unit direction has h below the nearest facet's distance. So the least
+/// h(n)/|n| over the cross products of all pairs of `edges` (a set holding every edge
+/// direction) is ε.
+fn epsilon_3d(h: impl Fn(&[f64]) -> f64, edges: &[Vec<f64>]) -> f64 {
+    let mut best = f64::INFINITY;
+    for a in edges {
+        for b in edges {
+            let n = [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ];
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if len > 1e-12 {
+                for s in [1.0, -1.0] {
+                    let u: Vec<f64> = n.iter().map(|x| s * x / len).collect();
+                    best = best.min(h(&u));
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Exact ε_L1 and ε_L∞ of a planar grasp of frictionless and point contacts, whose wrench
+/// sets are polytopes: contact i's section is conv{0, its vertices} (`section_points`: its
+/// column, or its two cone edges at unit normal force). W_L1 is the hull of every section,
+/// W_L∞ their Minkowski sum, whose edges are the sections' edges.
+fn planar_epsilons(map: &GraspMap) -> (f64, f64) {
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let sections: Vec<Vec<Vec<f64>>> = (0..map.models.len())
+        .map(|i| section_points(map, i, 0, 1.0))
+        .collect();
+    let diffs = |pts: &[Vec<f64>]| {
+        let mut with0 = pts.to_vec();
+        with0.push(vec![0.0; 3]);
+        let mut out = Vec::new();
+        for a in &with0 {
+            for b in &with0 {
+                out.push(a.iter().zip(b).map(|(x, y)| x - y).collect::<Vec<f64>>());
+            }
+        }
+        out
+    };
+    let all: Vec<Vec<f64>> = sections.iter().flatten().cloned().collect();
+    let h1 = |u: &[f64]| all.iter().map(|v| dot(v, u)).fold(0.0, f64::max);
+    let hinf = |u: &[f64]| {
+        sections
+            .iter()
+            .map(|s| s.iter().map(|v| dot(v, u)).fold(0.0, f64::max))
+            .sum::<f64>()
+    };
+    let edges_inf: Vec<Vec<f64>> = sections.iter().flat_map(|s| diffs(s)).collect();
+    (epsilon_3d(h1, &diffs(&all)), epsilon_3d(hinf, &edges_inf))
+}
+
+fn assert_brackets(e: &EpsRec, exact: f64, what: &str) {
+    assert!(exact > 0.0, "{what}: force closure, so ε > 0");
+    assert!(
+        e.lower <= exact * (1.0 + 1e-9) && exact <= e.upper * (1.0 + 1e-9),
+        "{what}: [{}, {}] does not hold ε = {exact}",
+        e.lower,
+        e.upper
+    );
+    assert!(e.upper - e.lower <= 1e-3 * e.upper, "{what}: {e:?}");
+}
+
+/// Grasps a fuzzer found (2026-12-17) where ε came out as [0, 0] for a force-closure grasp:
+/// the coarse first directions found support points that did not span, and that was taken
+/// for a flat W. A frictionless planar grasp and its copy turned by 0.1 rad; a pair of
+/// planar point contacts with a very wide cone (μ = 9; μ = 8 was right).
+#[test]
+fn epsilon_of_planar_polytopes_is_exact_where_the_first_directions_miss_a_vertex() {
+    let frictionless = |cs: &[([f64; 2], [f64; 2])]| {
+        let mut s = "space = \"planar\"\n[defaults]\ntype = \"frictionless\"\n".to_string();
+        for (p, n) in cs {
+            s += &format!(
+                "[[contact]]\nposition = [{}, {}]\nnormal = [{}, {}]\n",
+                p[0], p[1], n[0], n[1]
+            );
+        }
+        s
+    };
+    let r3 = [
+        ([-0.14, -0.52], [1.0, 0.01]),
+        ([0.97, -0.02], [-0.856, -0.517]),
+        ([-0.75, -1.22], [0.781, 0.624]),
+        ([0.88, 0.34], [-0.7718, -0.6359]),
+    ];
+    let (s, c) = 0.1f64.sin_cos();
+    let turn = |v: [f64; 2]| [c * v[0] - s * v[1], s * v[0] + c * v[1]];
+    let turned: Vec<_> = r3.iter().map(|&(p, n)| (turn(p), turn(n))).collect();
+    let pair = |mu: f64| {
+        format!(
+            "space = \"planar\"\n[defaults]\ntype = \"point-with-friction\"\n\
+             [[contact]]\nposition = [-5.83, 1.35]\nangle = 2.61\nmu = {mu}\n\
+             [[contact]]\nposition = [3.3, -9.27]\nangle = 0.31\nmu = 1.0\n"
+        )
+    };
+    let mut cases = vec![
+        ("frictionless".to_string(), frictionless(&r3)),
+        ("frictionless, turned".to_string(), frictionless(&turned)),
+    ];
+    for mu in [8.0, 9.0, 100.0, 2e4] {
+        cases.push((format!("pair, μ = {mu}"), pair(mu)));
+    }
+    let mut eps_pair = Vec::new();
+    for (what, text) in &cases {
+        let rec = analyze_with(text, &with_quality());
+        assert!(rec.force_closure, "{what}");
+        let q = rec.quality.unwrap();
+        let (l1, linf) = planar_epsilons(&map_of(text));
+        assert_brackets(&q.epsilon_l1, l1, &format!("{what}, L1"));
+        assert_brackets(
+            q.epsilon_linf.as_ref().unwrap(),
+            linf,
+            &format!("{what}, L∞"),
+        );
+        if what.starts_with("pair") {
+            eps_pair.push(l1);
+        }
+    }
+    // Wider cones, a larger W: ε does not fall as μ grows.
+    assert!(eps_pair.windows(2).all(|w| w[1] >= w[0]), "{eps_pair:?}");
+}
+
+/// The same, over random planar grasps of 3–5 frictionless or point contacts with μ from
+/// 0.2 to 1e4 (where a cone's edges are nearly tangent): every force-closure one has both
+/// ε bracketed around the exact value.
+#[test]
+fn epsilon_of_random_planar_polytopes_is_exact() {
+    let mut rng = XorShift::new(20261217);
+    let mut closed = 0;
+    for case in 0..60 {
+        let k = 3 + case % 3;
+        let frictionless = case % 2 == 0;
+        let mut s = format!(
+            "space = \"planar\"\n[defaults]\ntype = \"{}\"\n",
+            if frictionless {
+                "frictionless"
+            } else {
+                "point-with-friction"
+            }
+        );
+        for _ in 0..k {
+            let (x, y, a) = (
+                rng.uniform() * 2.0 - 1.0,
+                rng.uniform() * 2.0 - 1.0,
+                rng.uniform(),
+            );
+            let (sn, cs) = (std::f64::consts::TAU * a).sin_cos();
+            s += &format!("[[contact]]\nposition = [{x}, {y}]\nnormal = [{cs}, {sn}]\n");
+            if !frictionless {
+                s += &format!("mu = {}\n", 0.2 * 5e4f64.powf(rng.uniform()));
+            }
+        }
+        let rec = analyze_with(&s, &with_quality());
+        if !rec.force_closure || rec.closure.margin.unwrap() < 1e-6 {
+            continue;
+        }
+        closed += 1;
+        let q = rec.quality.unwrap();
+        let (l1, linf) = planar_epsilons(&map_of(&s));
+        assert_brackets(&q.epsilon_l1, l1, &format!("{s}L1"));
+        assert_brackets(q.epsilon_linf.as_ref().unwrap(), linf, &format!("{s}L∞"));
+    }
+    assert!(closed >= 15, "only {closed} force-closure grasps");
+}
+
+/// Two soft fingers with μ = 10 (the fuzzer's third case): ε_L∞ came out 0, below ε_L1,
+/// though W_L1 ⊂ W_L∞.
+#[test]
+fn epsilon_linf_is_at_least_epsilon_l1_on_wide_soft_fingers() {
+    let text = "[defaults]\ntype = \"soft-finger\"\nmu = 10\ngamma = 0.4\n\
+                [[contact]]\nposition = [0.24, 0.3, -0.32]\nnormal = [-0.16, 0.98, -0.09]\n\
+                [[contact]]\nposition = [0.38, 0.38, -0.08]\nnormal = [-0.51, -0.05, -0.86]\n";
+    let rec = analyze_with(text, &with_quality());
+    assert!(rec.force_closure);
+    let q = rec.quality.unwrap();
+    let (l1, linf) = (&q.epsilon_l1, q.epsilon_linf.as_ref().unwrap());
+    assert!(l1.lower > 0.0, "{l1:?}");
+    assert!(linf.upper >= l1.lower, "{linf:?} vs {l1:?}");
+    assert!(linf.upper - linf.lower <= 1e-3 * linf.upper, "{linf:?}");
+}
