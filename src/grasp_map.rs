@@ -35,7 +35,8 @@ pub struct GraspMap {
     pub g_c: DMatrix<f64>,
     /// L of theory §3.
     pub length: f64,
-    /// ℓ of theory §3: max_i |p_i − c̄| (1 when all contacts coincide).
+    /// ℓ of theory §3: max_i |p_i − c̄|; L when all contacts coincide (to
+    /// [`crate::settings::COINCIDENCE`]; README, "Contacts that coincide").
     pub spread: f64,
     /// c̄ of theory §3, the contacts' centroid (object frame).
     pub centroid: Vector3<f64>,
@@ -52,7 +53,16 @@ impl GraspMap {
         let k = grasp.contacts.len();
         let length = grasp.characteristic_length();
         let positions: Vec<Vector3<f64>> = grasp.contacts.iter().map(|c| c.position()).collect();
-        let (centroid, spread) = centroid_and_spread(&positions);
+        let computed_from = grasp
+            .contacts
+            .iter()
+            .map(|c| c.computed_from)
+            .fold(0.0, f64::max);
+        let (centroid, spread, coincide) = centroid_and_spread(&positions, computed_from);
+        // Contacts at one point have no spread to measure torques by; L is a length of the
+        // grasp's own (README, "Contacts that coincide"), so a load's torque keeps its
+        // weight against its force in any unit.
+        let spread = if coincide { length } else { spread };
         let models: Vec<ContactModel> = grasp.contacts.iter().map(|c| c.model).collect();
         let mut offsets = Vec::with_capacity(k + 1);
         let mut m = 0;
@@ -69,7 +79,11 @@ impl GraspMap {
         for (i, contact) in grasp.contacts.iter().enumerate() {
             let r = contact.pose.rotation.matrix();
             let at = positions[i];
-            let about_centroid = (at - centroid) / spread;
+            let about_centroid = if coincide {
+                Vector3::zeros()
+            } else {
+                (at - centroid) / spread
+            };
             for (j, column) in contact.model.basis().iter().enumerate() {
                 // Ad^T_{g_oc^-1} applied to a basis wrench (theory §1); a torsion column
                 // is (0, n) in G_L and G_c because their torsion variable is τ/L or τ/ℓ.
@@ -295,9 +309,16 @@ impl GraspMap {
     }
 }
 
-/// c̄ and ℓ of theory §3: the contacts' centroid and their largest distance from it (1 when
-/// all coincide), computed without overflow where the result is finite.
-pub fn centroid_and_spread(positions: &[Vector3<f64>]) -> (Vector3<f64>, f64) {
+/// c̄ and ℓ of theory §3: the contacts' centroid and their largest distance from it, computed
+/// without overflow where the result is finite (1 when they coincide); and whether they all
+/// coincide, when G_c gives them no lever arms. They coincide when they are equal, or when in every
+/// coordinate they are within [`crate::settings::COINCIDENCE`] of that coordinate's size
+/// (so contacts 1e200 along x from the origin and ±1 apart in y stay apart) plus
+/// `computed_from` (the largest [`crate::model::Contact::computed_from`]).
+pub fn centroid_and_spread(
+    positions: &[Vector3<f64>],
+    computed_from: f64,
+) -> (Vector3<f64>, f64, bool) {
     let k = positions.len().max(1) as f64;
     // Divided first, so that the sum cannot overflow.
     let centroid = positions
@@ -307,7 +328,20 @@ pub fn centroid_and_spread(positions: &[Vector3<f64>]) -> (Vector3<f64>, f64) {
         .iter()
         .map(|x| vector::norm((x - centroid).as_slice()))
         .fold(0.0_f64, f64::max);
-    (centroid, if spread > 0.0 { spread } else { 1.0 })
+    let equal = positions.iter().all(|x| Some(x) == positions.first());
+    let within_rounding = (0..3).all(|j| {
+        let size = positions.iter().map(|x| x[j].abs()).fold(0.0_f64, f64::max);
+        let off = positions
+            .iter()
+            .map(|x| (x[j] - centroid[j]).abs())
+            .fold(0.0_f64, f64::max);
+        off <= crate::settings::COINCIDENCE * (size + computed_from)
+    });
+    if spread > 0.0 && !equal && !within_rounding {
+        (centroid, spread, false)
+    } else {
+        (centroid, 1.0, true)
+    }
 }
 
 /// The SVD of G_c (theory §3), by faer: nalgebra's SVD can return wrong singular values when

@@ -75,7 +75,7 @@ pub fn robust(
     // the grasp's size max(ℓ, L)), where lognormal noise of large σ would leave them.
     let size = {
         let positions: Vec<_> = grasp.contacts.iter().map(|c| c.position()).collect();
-        let (_, spread) = crate::grasp_map::centroid_and_spread(&positions);
+        let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions, 0.0);
         spread.max(grasp.characteristic_length())
     };
     let results: Vec<Sample> = (0..samples)

@@ -417,6 +417,11 @@ impl Ctx<'_> {
         };
         let world = in_world_frame(t)?;
         let mut pose = IsometryMatrix3::from_parts(Translation3::from(position), rotation);
+        let computed_from = if world {
+            position.norm() + object_pose.translation.vector.norm()
+        } else {
+            0.0
+        };
         if world {
             // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc
             pose = object_pose.inverse() * pose;
@@ -438,6 +443,7 @@ impl Ctx<'_> {
             model,
             pose,
             max_normal_force,
+            computed_from,
             origin: surface.map(|_| Origin::SurfaceNormal),
         })
     }
@@ -734,6 +740,7 @@ impl Ctx<'_> {
                 model,
                 pose: IsometryMatrix3::from_parts(Translation3::from(hit.point), rotation),
                 max_normal_force,
+                computed_from: hit.point.norm() + center.norm() + width,
                 origin: Some(Origin::Gripper {
                     index,
                     name: name.clone(),
@@ -789,7 +796,7 @@ impl Ctx<'_> {
             None if far > 0.0 => far,
             None => 1.0,
         };
-        let (_, spread) = crate::grasp_map::centroid_and_spread(&positions);
+        let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions, 0.0);
         if !spread.is_finite() {
             let i = (0..positions.len())
                 .max_by(|&a, &b| positions[a].norm().total_cmp(&positions[b].norm()))

@@ -330,3 +330,109 @@ proptest! {
         same_singular_values_to(&a, &b, far_tolerance(&cs, far));
     }
 }
+
+/// Contacts at one point (to rounding) are one point, wherever it is. A fuzzer (2026-12-17)
+/// found six soft fingers at one point failing the conic solver once that point left the
+/// origin (the centroid of six equal points is an ulp off, and ℓ, that ulp, made lever arms
+/// of size 1 out of it), and coincident planar contacts written in world coordinates
+/// coming back force-closure with rank 3 (an ulp of transform noise, the same way).
+#[test]
+fn coincident_contacts_are_one_point_wherever_they_are() {
+    let fingers = [
+        ([-0.07, -0.03, 1.0], 0.0005),
+        ([-0.83, 0.5, 0.26], 0.01),
+        ([-0.08, 0.99, -0.13], 0.14),
+        ([0.63, 0.07, -0.77], 0.002),
+        ([-0.51, -0.28, 0.81], 0.0007),
+        ([-0.27, 0.43, -0.86], 0.3),
+    ];
+    let at = |p: [f64; 3]| {
+        let mut s = "[object]\ncharacteristic_length = 1.0\n\
+                     [defaults]\ntype = \"soft-finger\"\nmu = 0.695\n"
+            .to_string();
+        for (n, gamma) in fingers {
+            s += &format!(
+                "[[contact]]\nposition = [{}, {}, {}]\nnormal = [{}, {}, {}]\ngamma = {gamma}\n",
+                p[0], p[1], p[2], n[0], n[1], n[2]
+            );
+        }
+        s
+    };
+    // Six torsion columns and the forces span every wrench (the normals are independent),
+    // and no lever arm: rank 6 at every point; the margin is the same (L is given).
+    let base = analyze_text(&at([0.0; 3]));
+    assert_eq!(base.rank, 6);
+    assert!(base.force_closure);
+    for p in [
+        [1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.1, 0.2, 0.3],
+        [-0.6, 0.7, 0.4],
+    ] {
+        let rec = analyze_text(&at(p));
+        assert_eq!(rec.rank, 6, "at {p:?}");
+        assert!(rec.force_closure, "at {p:?}");
+        same_margin(&base, &rec);
+    }
+    // Point contacts at one point exert no torque about it, so a weight whose centre of
+    // mass is off that point (beside it, across gravity) is not balanceable, in any unit
+    // (at 1e-9 m such a load failed the solver while ℓ was 1 for coincident contacts).
+    for unit in [1e-9, 1.0, 1e9] {
+        let p = [0.1 * unit, -0.2 * unit, 0.3 * unit];
+        let mut s = "[defaults]\ntype = \"point-with-friction\"\nmu = 0.8\n".to_string();
+        for n in [
+            [-0.6, 0.8, 0.06],
+            [-0.84, 0.04, -0.54],
+            [-0.81, -0.05, 0.58],
+            [0.6, -0.6, -0.5],
+        ] {
+            s += &format!(
+                "[[contact]]\nposition = [{}, {}, {}]\nnormal = [{}, {}, {}]\n",
+                p[0], p[1], p[2], n[0], n[1], n[2]
+            );
+        }
+        s += &format!(
+            "[[load]]\nmass = 1.5\ncenter_of_mass = [{}, {}, {}]\n",
+            p[0] + 0.05 * unit,
+            p[1],
+            p[2]
+        );
+        let rec = analyze_text(&s);
+        assert_eq!(rec.rank, 3, "unit {unit}: {:?}", rec.singular_values);
+        let load = &rec.loads[0];
+        assert!(!load.holds, "unit {unit}");
+        assert_eq!(
+            load.reason.as_deref(),
+            Some("not-balanceable-inside-cones"),
+            "unit {unit}"
+        );
+    }
+    // Four planar point contacts at one point, two of them given in world coordinates
+    // (object at angle 0.7, [0.3, -0.2]): no torque about that point is resisted, so rank
+    // 2 and not force-closure, as with all four in the object frame; and so in any unit,
+    // also where the point has a zero coordinate (whose rounding is an ulp of the world
+    // numbers, not of its own size).
+    for (unit, [x, y]) in [1e-9, 1.0, 1e9]
+        .into_iter()
+        .flat_map(|u| [(u, [0.5, 0.25]), (u, [0.5, 0.0])])
+    {
+        let (x, y) = (x * unit, y * unit);
+        let (t0, t1) = (0.3 * unit, -0.2 * unit);
+        let (s, c) = 0.7f64.sin_cos();
+        let world = [c * x - s * y + t0, s * x + c * y + t1];
+        let (nx, ny) = (-s, c); // the object-frame normal (0, 1), turned
+        let text = format!(
+            "space = \"planar\"\n[object]\nposition = [{t0}, {t1}]\nangle = 0.7\n\
+             [defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n\
+             [[contact]]\nposition = [{x}, {y}]\nnormal = [1, 0]\n\
+             [[contact]]\nposition = [{x}, {y}]\nnormal = [-1, 0]\n\
+             [[contact]]\nframe = \"world\"\nposition = [{}, {}]\nnormal = [{nx}, {ny}]\n\
+             [[contact]]\nframe = \"world\"\nposition = [{}, {}]\nnormal = [{}, {}]\n",
+            world[0], world[1], world[0], world[1], -nx, -ny
+        );
+        let rec = analyze_text(&text);
+        assert_eq!(rec.rank, 2, "unit {unit}: {:?}", rec.singular_values);
+        assert!(!rec.force_closure, "unit {unit}");
+        assert_eq!(rec.closure.reason.as_deref(), Some("rank-deficient"));
+    }
+}
