@@ -55,6 +55,7 @@ pub struct Robust {
 }
 
 /// What one sample gave.
+#[derive(Clone)]
 struct Sample {
     closed: bool,
     margin: Option<f64>,
@@ -78,19 +79,28 @@ pub fn robust(
         let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions, 0.0);
         spread.max(grasp.characteristic_length())
     };
-    let results: Vec<Sample> = (0..samples)
-        .into_par_iter()
-        .map(|i| {
-            let g = perturbed(
-                grasp,
-                noise,
-                seed,
-                i as u64,
-                (settings.max_mu, settings.max_mu * size),
-            );
-            sample(&g, quality, settings)
-        })
-        .collect::<Result<_, Error>>()?;
+    let draw = |i: usize| {
+        let g = perturbed(
+            grasp,
+            noise,
+            seed,
+            i as u64,
+            (settings.max_mu, settings.max_mu * size),
+        );
+        sample(&g, quality, settings)
+    };
+    // Without noise every draw is scaled by zero and each sample is the grasp itself: one
+    // analysis stands for all (a symmetric grasp's ε alone takes 0.2 s, 1,000 of them
+    // minutes).
+    let still = noise.position == 0.0 && noise.normal == 0.0 && noise.mu == 0.0;
+    let results: Vec<Sample> = if still && samples > 0 {
+        vec![draw(0)?; samples]
+    } else {
+        (0..samples)
+            .into_par_iter()
+            .map(draw)
+            .collect::<Result<_, Error>>()?
+    };
     let n = samples;
     let closed = results.iter().filter(|s| s.closed).count();
     let margins: Vec<f64> = results.iter().filter_map(|s| s.margin).collect();

@@ -339,6 +339,20 @@ fn no_noise_gives_the_verdict_itself() {
             if closed { 1.0 } else { 0.0 },
             "{r}"
         );
+        // Every sample is the grasp itself: its margin and ε_L1, to the bit (one analysis
+        // stands for all of them).
+        let v: serde_json::Value =
+            serde_json::from_str(&record_json(text.as_bytes(), &with_quality())).unwrap();
+        let r = &v["robust"];
+        for q in ["p05", "p50", "p95"] {
+            assert_eq!(r["margin"][q], v["closure"]["margin"], "{q}: {r}");
+        }
+        for q in ["p05", "p50"] {
+            assert_eq!(
+                r["epsilon_l1"][q], v["quality"]["epsilon_l1"]["value"],
+                "{q}: {r}"
+            );
+        }
     }
 }
 
