@@ -137,6 +137,12 @@ fn shown_output_after(text: &str, command: &str) -> serde_json::Value {
     as_f64(serde_json::from_str(lines.next().expect("its output follows").trim()).unwrap())
 }
 
+/// The first report line of `grasp ARGS` given `stdin`, as JSON.
+fn first_report(args: &[&str], stdin: &str) -> serde_json::Value {
+    let out = grasp().args(args).write_stdin(stdin).assert().success();
+    serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap()
+}
+
 fn as_f64(v: serde_json::Value) -> serde_json::Value {
     use serde_json::Value;
     match v {
@@ -160,12 +166,7 @@ fn the_help_example_is_true() {
         .map(|l| format!("{}\n", l.trim()))
         .collect();
     assert!(file.contains("[[contact]]"), "{help}");
-    let out = grasp()
-        .args(["analyze", "-"])
-        .write_stdin(file)
-        .assert()
-        .success();
-    let rec: serde_json::Value = serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap();
+    let rec = first_report(&["analyze", "-"], &file);
     let now = as_f64(serde_json::json!({
         "rank": rec["rank"],
         "force_closure": rec["force_closure"],
@@ -185,11 +186,7 @@ fn the_help_example_is_true() {
 #[test]
 fn the_readme_first_example_is_true() {
     let readme = std::fs::read_to_string("README.md").unwrap();
-    let out = grasp()
-        .args(["analyze", "grasps/box-point-contacts.toml"])
-        .assert()
-        .success();
-    let rec: serde_json::Value = serde_json::from_str(&lines(&out.get_output().stdout)[0]).unwrap();
+    let rec = first_report(&["analyze", "grasps/box-point-contacts.toml"], "");
     let now = as_f64(serde_json::json!({
         "rank": rec["rank"],
         "force_closure": rec["force_closure"],
