@@ -35,8 +35,8 @@ pub struct GraspMap {
     pub g_c: DMatrix<f64>,
     /// L of theory §3.
     pub length: f64,
-    /// ℓ of theory §3: max_i |p_i − c̄|; L when all contacts coincide (to
-    /// [`crate::settings::COINCIDENCE`]; README, "Contacts that coincide").
+    /// ℓ of theory §3: max_i |p_i − c̄|; L when all contacts coincide (to rounding,
+    /// [`centroid_and_spread`]; README, "Contacts that coincide").
     pub spread: f64,
     /// c̄ of theory §3, the contacts' centroid (object frame).
     pub centroid: Vector3<f64>,
@@ -53,12 +53,7 @@ impl GraspMap {
         let k = grasp.contacts.len();
         let length = grasp.characteristic_length();
         let positions: Vec<Vector3<f64>> = grasp.contacts.iter().map(|c| c.position()).collect();
-        let computed_from = grasp
-            .contacts
-            .iter()
-            .map(|c| c.computed_from)
-            .fold(0.0, f64::max);
-        let (centroid, spread, coincide) = centroid_and_spread(&positions, computed_from);
+        let (centroid, spread, coincide) = centroid_and_spread(&positions);
         // Contacts at one point have no spread to measure torques by; L is a length of the
         // grasp's own (README, "Contacts that coincide"), so a load's torque keeps its
         // weight against its force in any unit.
@@ -311,14 +306,13 @@ impl GraspMap {
 
 /// c̄ and ℓ of theory §3: the contacts' centroid and their largest distance from it, computed
 /// without overflow where the result is finite (1 when they coincide); and whether they all
-/// coincide, when G_c gives them no lever arms. They coincide when they are equal, or when in every
-/// coordinate they are within [`crate::settings::COINCIDENCE`] of that coordinate's size
-/// (so contacts 1e200 along x from the origin and ±1 apart in y stay apart) plus
-/// `computed_from` (the largest [`crate::model::Contact::computed_from`]).
-pub fn centroid_and_spread(
-    positions: &[Vector3<f64>],
-    computed_from: f64,
-) -> (Vector3<f64>, f64, bool) {
+/// coincide, when G_c gives them no lever arms. They coincide when every coordinate of every
+/// contact is the first contact's to [`crate::settings::COINCIDENCE`] of the larger of the
+/// two: the numbers as written are the geometry, and only rounding is forgiven (so contacts
+/// 1e200 along x from the origin and ±1 apart in y stay apart, as do two written 1e-12
+/// apart at 1e6). Measured from the first contact, not the centroid, whose own rounding
+/// grows with their number.
+pub fn centroid_and_spread(positions: &[Vector3<f64>]) -> (Vector3<f64>, f64, bool) {
     let k = positions.len().max(1) as f64;
     // Divided first, so that the sum cannot overflow.
     let centroid = positions
@@ -328,16 +322,15 @@ pub fn centroid_and_spread(
         .iter()
         .map(|x| vector::norm((x - centroid).as_slice()))
         .fold(0.0_f64, f64::max);
-    let equal = positions.iter().all(|x| Some(x) == positions.first());
-    let within_rounding = (0..3).all(|j| {
-        let size = positions.iter().map(|x| x[j].abs()).fold(0.0_f64, f64::max);
-        let off = positions
-            .iter()
-            .map(|x| (x[j] - centroid[j]).abs())
-            .fold(0.0_f64, f64::max);
-        off <= crate::settings::COINCIDENCE * (size + computed_from)
+    let coincide = positions.first().is_none_or(|first| {
+        positions.iter().all(|x| {
+            (0..3).all(|j| {
+                (x[j] - first[j]).abs()
+                    <= crate::settings::COINCIDENCE * x[j].abs().max(first[j].abs())
+            })
+        })
     });
-    if spread > 0.0 && !equal && !within_rounding {
+    if spread > 0.0 && !coincide {
         (centroid, spread, false)
     } else {
         (centroid, 1.0, true)

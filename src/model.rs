@@ -58,11 +58,6 @@ pub struct Contact {
     pub pose: IsometryMatrix3<f64>,
     /// Largest allowed normal force, if limited.
     pub max_normal_force: Option<f64>,
-    /// The size of the numbers its object-frame position was computed from, when it was
-    /// computed (written in the world frame: |p_w| + |object.position|; a gripper's jaw:
-    /// |hit| + |center| + width), else 0: its rounding is an ulp of that, whatever its own
-    /// coordinates are ([`crate::settings::COINCIDENCE`]).
-    pub computed_from: f64,
     /// Where a contact derived from the object's shape came from.
     pub origin: Option<Origin>,
 }

@@ -1,14 +1,13 @@
 //! Every numerical tolerance in one place, each with its default beside it, and what an
 //! analysis is asked to compute. `docs/theory.md` says where each tolerance enters.
 
-/// Contacts within this of their centroid, relative to the size of each coordinate (and of
-/// the numbers a computed position came from), coincide (theory §3's "all contacts
-/// coincide"): their lever arms about c̄ are zero and ℓ is L
-/// ([`crate::grasp_map::centroid_and_spread`]). Such a spread is rounding (a world-frame
-/// contact carries a few ulps of its transform into the object frame; the centroid of
-/// equal points is an ulp off); divided by itself it would make lever arms of size 1 out
-/// of noise, and a rank and a verdict out of nothing. 1e-12 is some 4,500 ulps.
-pub const COINCIDENCE: f64 = 1e-12;
+/// Contacts whose coordinates all equal the first contact's to this, relative (64 ulps),
+/// coincide (theory §3's "all contacts coincide"): their lever arms about c̄ are zero and ℓ
+/// is L ([`crate::grasp_map::centroid_and_spread`]). That much is rounding: a contact
+/// written in the world frame comes out an ulp or two off the same point written in the
+/// object frame. Divided by itself, such a spread would make lever arms of size 1 out of
+/// noise, and a rank and a verdict out of nothing.
+pub const COINCIDENCE: f64 = 64.0 * f64::EPSILON;
 
 /// Tolerances and limits used by reading and analysis.
 #[derive(Debug, Clone, PartialEq)]

@@ -417,14 +417,13 @@ impl Ctx<'_> {
         };
         let world = in_world_frame(t)?;
         let mut pose = IsometryMatrix3::from_parts(Translation3::from(position), rotation);
-        let computed_from = if world {
-            position.norm() + object_pose.translation.vector.norm()
-        } else {
-            0.0
-        };
         if world {
-            // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc
-            pose = object_pose.inverse() * pose;
+            // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc. The difference
+            // first, so that p_o's rounding is an ulp of p_o, not of p_w and p_wo (a contact
+            // 1e-7 from the object origin written 1e6 from the world's keeps its digits).
+            let back = object_pose.rotation.inverse();
+            let p_o = back * (position - object_pose.translation.vector);
+            pose = IsometryMatrix3::from_parts(Translation3::from(p_o), back * rotation);
             if !pose.translation.vector.iter().all(|x| x.is_finite()) {
                 return Err(InputError::at_key(
                     t.key("position"),
@@ -443,7 +442,6 @@ impl Ctx<'_> {
             model,
             pose,
             max_normal_force,
-            computed_from,
             origin: surface.map(|_| Origin::SurfaceNormal),
         })
     }
@@ -740,7 +738,6 @@ impl Ctx<'_> {
                 model,
                 pose: IsometryMatrix3::from_parts(Translation3::from(hit.point), rotation),
                 max_normal_force,
-                computed_from: hit.point.norm() + center.norm() + width,
                 origin: Some(Origin::Gripper {
                     index,
                     name: name.clone(),
@@ -796,7 +793,7 @@ impl Ctx<'_> {
             None if far > 0.0 => far,
             None => 1.0,
         };
-        let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions, 0.0);
+        let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions);
         if !spread.is_finite() {
             let i = (0..positions.len())
                 .max_by(|&a, &b| positions[a].norm().total_cmp(&positions[b].norm()))

@@ -331,6 +331,74 @@ proptest! {
     }
 }
 
+/// Contacts that are apart, however little, stay apart: an adversarial review found the
+/// first rule for coincidence (1e-12 of each coordinate, plus the world numbers' size)
+/// merging two soft fingers 1e-6 apart at x = 1e6 (8,600 ulps), and two written 2e-7 apart
+/// in the world frame 1e6 from its origin; and a point one ulp off the rest of 2,000
+/// contacts was taken apart by the centroid's rounding.
+#[test]
+fn contacts_apart_by_more_than_rounding_stay_apart() {
+    let pair = |a: [f64; 3], b: [f64; 3], header: &str, frame: &str| {
+        format!(
+            "{header}[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 2e-7\n\
+             [[contact]]\n{frame}position = [{}, {}, {}]\nnormal = [1.0, 0.0, 0.0]\n\
+             [[contact]]\n{frame}position = [{}, {}, {}]\nnormal = [-1.0, 0.0, 0.0]\n",
+            a[0], a[1], a[2], b[0], b[1], b[2]
+        )
+    };
+    // Two soft fingers squeezing along x, 1e-6 apart at x = 1e6: the box pinch, small.
+    let apart = pair(
+        [999999.9999995, 0.0, 0.0],
+        [1000000.0000005, 0.0, 0.0],
+        "[object]\ncharacteristic_length = 1e-6\n",
+        "",
+    );
+    let rec = analyze_text(&apart);
+    assert_eq!(rec.rank, 6, "{:?}", rec.singular_values);
+    assert!(rec.force_closure);
+    // The same pinch along y, 2e-7 wide, written in the world frame with the object 1e6 away.
+    let pinch = |frame: &str, x: f64| {
+        format!(
+            "[object]\nposition = [{x}, 0.0, 0.0]\ncharacteristic_length = 1e-7\n\
+             [defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = 2e-8\n\
+             [[contact]]\n{frame}position = [{x}, -1e-7, 0.0]\nnormal = [0.0, 1.0, 0.0]\n\
+             [[contact]]\n{frame}position = [{x}, 1e-7, 0.0]\nnormal = [0.0, -1.0, 0.0]\n"
+        )
+    };
+    let world = analyze_text(&pinch("frame = \"world\"\n", 1e6));
+    let object = analyze_text(&pinch("", 0.0).replace("position = [0, 0.0, 0.0]\n", ""));
+    assert_eq!(world.rank, 6, "{:?}", world.singular_values);
+    assert!(world.force_closure);
+    same_margin(&object, &world);
+    // 2,000 point contacts at one point and one an ulp off it, normals along ±x, ±y, ±z:
+    // one point, so a pure torque is not balanceable (rank 3).
+    let x = 0.7f64;
+    let mut s = "[defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n".to_string();
+    let normals = [
+        "[1, 0, 0]",
+        "[-1, 0, 0]",
+        "[0, 1, 0]",
+        "[0, -1, 0]",
+        "[0, 0, 1]",
+        "[0, 0, -1]",
+    ];
+    for i in 0..2000 {
+        let xi = if i == 1999 {
+            f64::from_bits(x.to_bits() + 1)
+        } else {
+            x
+        };
+        s += &format!(
+            "[[contact]]\nposition = [{xi:?}, 0.0, 0.0]\nnormal = {}\n",
+            normals[i % 6]
+        );
+    }
+    s += "[[load]]\nwrench = [0, 0, 0, 0, 0, 1]\n";
+    let rec = analyze_text(&s);
+    assert_eq!(rec.rank, 3, "{:?}", rec.singular_values);
+    assert!(!rec.loads[0].holds);
+}
+
 /// Contacts at one point (to rounding) are one point, wherever it is. A fuzzer (2026-12-17)
 /// found six soft fingers at one point failing the conic solver once that point left the
 /// origin (the centroid of six equal points is an ulp off, and ℓ, that ulp, made lever arms
@@ -409,14 +477,12 @@ fn coincident_contacts_are_one_point_wherever_they_are() {
     }
     // Four planar point contacts at one point, two of them given in world coordinates
     // (object at angle 0.7, [0.3, -0.2]): no torque about that point is resisted, so rank
-    // 2 and not force-closure, as with all four in the object frame; and so in any unit,
-    // also where the point has a zero coordinate (whose rounding is an ulp of the world
-    // numbers, not of its own size).
-    for (unit, [x, y]) in [1e-9, 1.0, 1e9]
-        .into_iter()
-        .flat_map(|u| [(u, [0.5, 0.25]), (u, [0.5, 0.0])])
-    {
-        let (x, y) = (x * unit, y * unit);
+    // 2 and not force-closure, as with all four in the object frame; and so in any unit.
+    // (A point with a coordinate 0 is not covered: written in the world frame it comes back
+    // with that coordinate an ulp of the others, which no rule on the numbers alone can
+    // tell from a contact written there; README, "Contacts that coincide".)
+    for unit in [1e-9, 1.0, 1e9] {
+        let (x, y) = (0.5 * unit, 0.25 * unit);
         let (t0, t1) = (0.3 * unit, -0.2 * unit);
         let (s, c) = 0.7f64.sin_cos();
         let world = [c * x - s * y + t0, s * x + c * y + t1];
