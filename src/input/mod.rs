@@ -418,12 +418,15 @@ impl Ctx<'_> {
         let world = in_world_frame(t)?;
         let mut pose = IsometryMatrix3::from_parts(Translation3::from(position), rotation);
         if world {
-            // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc. The difference
-            // first, so that p_o's rounding is an ulp of p_o, not of p_w and p_wo (a contact
-            // 1e-7 from the object origin written 1e6 from the world's keeps its digits).
-            let back = object_pose.rotation.inverse();
-            let p_o = back * (position - object_pose.translation.vector);
-            pose = IsometryMatrix3::from_parts(Translation3::from(p_o), back * rotation);
+            // g_oc = g_wo⁻¹ g_wc: p_o = R_woᵀ (p_w − p_wo), R_oc = R_woᵀ R_wc; nalgebra takes
+            // the difference first, so p_o's rounding is an ulp of p_o, not of p_w and p_wo
+            // (a contact 1e-7 from the object origin written 1e6 from the world's keeps its
+            // digits).
+            let p_o = object_pose.inverse_transform_point(&position.into()).coords;
+            pose = IsometryMatrix3::from_parts(
+                Translation3::from(p_o),
+                object_pose.rotation.inverse() * rotation,
+            );
             if !pose.translation.vector.iter().all(|x| x.is_finite()) {
                 return Err(InputError::at_key(
                     t.key("position"),
@@ -693,10 +696,10 @@ impl Ctx<'_> {
         let width = positive(need("width", "the opening, a length")?, t.key("width"))?;
         let world = in_world_frame(t)?;
         let (center, axis) = if world {
-            let inv = object_pose.inverse();
+            // As a contact's position (the difference first).
             (
-                inv.transform_point(&center.into()).coords,
-                inv.rotation * axis,
+                object_pose.inverse_transform_point(&center.into()).coords,
+                object_pose.inverse_transform_vector(&axis),
             )
         } else {
             (center, axis)
