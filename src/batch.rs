@@ -58,23 +58,26 @@ impl Source {
                 bytes
             }
             Source::Path(p) => {
-                let meta = std::fs::metadata(p).map_err(ReadError::from)?;
+                // Opened once and measured through the handle: one `statx` a file, not the
+                // two of `metadata` then `fs::read` (a batch reads thousands of small files).
+                let mut file = std::fs::File::open(p).map_err(ReadError::from)?;
+                let meta = file.metadata().map_err(ReadError::from)?;
                 if meta.is_dir() {
                     return Err(ReadError::from(io::Error::other("is a directory")).into());
                 }
                 if meta.is_file() && meta.len() > limit {
                     return Err(too_large(meta.len()).into());
                 }
-                if meta.is_file() {
-                    std::fs::read(p).map_err(ReadError::from)?
-                } else {
-                    // A pipe or device named on the command line (`<(…)`): read as a stream.
-                    let mut bytes = Vec::new();
-                    std::fs::File::open(p)
-                        .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
-                        .map_err(ReadError::from)?;
-                    bytes
-                }
+                // A regular file's size sizes the buffer, so the bytes come in one `read`
+                // and the end in a second; a pipe or device named on the command line
+                // (`<(…)`) is read as a stream. Either way no more than the limit is read.
+                let hint = if meta.is_file() { meta.len() + 1 } else { 0 };
+                let mut bytes = Vec::with_capacity(hint as usize);
+                (&mut file)
+                    .take(limit + 1)
+                    .read_to_end(&mut bytes)
+                    .map_err(ReadError::from)?;
+                bytes
             }
         };
         if bytes.len() as u64 > limit {

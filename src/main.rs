@@ -517,7 +517,9 @@ fn analyze(args: AnalyzeArgs) -> io::Result<ExitStatus> {
     let pool = worker_pool(&args.jobs)?;
     let entries = batch::collect(&args.paths);
     let stdout = io::stdout();
-    let mut out = io::BufWriter::new(stdout.lock());
+    // A batch's records are a few kilobytes each: 64 KiB writes them about twenty to a
+    // `write`, not two or three.
+    let mut out = io::BufWriter::with_capacity(1 << 16, stdout.lock());
     let status = batch::analyze(
         entries,
         args.input.into(),
