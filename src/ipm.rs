@@ -27,6 +27,22 @@ const MAX_ITER: u32 = 80;
 /// Refinement steps of each Newton solve (each only while it halves the residual).
 const REFINE: usize = 1;
 
+/// `$body` with `$r` the cone's rows, written out twice: once with the usual three rows a
+/// constant, so that the per-entry loops of the kernels it inlines (`#[inline(always)]`)
+/// unroll, and once for any other dimension.
+macro_rules! with_rows {
+    ($cone:expr, |$r:ident| $body:block) => {{
+        let cone: &Cone = $cone;
+        if cone.dim == 3 {
+            let $r = cone.start..cone.start + 3;
+            $body
+        } else {
+            let $r = cone.start..cone.start + cone.dim;
+            $body
+        }
+    }};
+}
+
 /// A cone of the program, over a run of consecutive cone rows.
 #[derive(Debug, Clone, Copy)]
 struct Cone {
@@ -328,15 +344,16 @@ impl Problem {
     /// G x.
     fn g_times(&self, x: &[f64], out: &mut [f64]) {
         let shared = x[self.shared()];
-        for (r, row) in self.g.iter().enumerate() {
-            let vars = &self.groups[self.row_group[r]];
-            let mut v = row[BLOCK] * shared;
-            for (k, &j) in vars.iter().enumerate() {
-                if j != usize::MAX {
+        for (data, vars) in self.data.iter().zip(&self.groups) {
+            let vars = &vars[..data.nv];
+            for &r in data.rows.as_slice() {
+                let row = &self.g[r];
+                let mut v = row[BLOCK] * shared;
+                for (k, &j) in vars.iter().enumerate() {
                     v += row[k] * x[j];
                 }
+                out[r] = v;
             }
-            out[r] = v;
         }
     }
 
@@ -376,6 +393,7 @@ fn add(group: &mut [usize; BLOCK], slot: &mut [(usize, usize)], j: usize, g: usi
     Some(())
 }
 
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -397,11 +415,13 @@ struct Scaling {
 
 /// sᵀJs = s₀² − ‖s₁‖², as (s₀ − ‖s₁‖)(s₀ + ‖s₁‖) so that points near the boundary keep
 /// their digits.
+#[inline(always)]
 fn soc_det(s: &[f64]) -> f64 {
     let t = norm2(&s[1..]);
     (s[0] - t) * (s[0] + t)
 }
 
+#[inline(always)]
 fn norm2(v: &[f64]) -> f64 {
     // The cones are tiny: no overflow worry at the programs' scale.
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
@@ -414,28 +434,21 @@ impl Scaling {
         self.wbar.clear();
         self.wbar.resize(s.len(), 0.0);
         for cone in cones {
-            let r = cone.start..cone.start + cone.dim;
-            let (s, z) = (&s[r.clone()], &z[r.clone()]);
             if !cone.soc {
-                if !(s[0] > 0.0 && z[0] > 0.0) {
+                let (s, z) = (s[cone.start], z[cone.start]);
+                if !(s > 0.0 && z > 0.0) {
                     return false;
                 }
-                self.eta.push((s[0] / z[0]).sqrt());
+                self.eta.push((s / z).sqrt());
                 continue;
             }
-            let (ds, dz) = (soc_det(s), soc_det(z));
-            if !(ds > 0.0 && dz > 0.0 && s[0] > 0.0 && z[0] > 0.0) {
+            let eta = with_rows!(cone, |r| {
+                soc_scaling(&s[r.clone()], &z[r.clone()], &mut self.wbar[r])
+            });
+            let Some(eta) = eta else {
                 return false;
-            }
-            let (ns, nz) = (ds.sqrt(), dz.sqrt());
-            let sz: f64 = s.iter().zip(z).map(|(a, b)| a * b).sum::<f64>() / (ns * nz);
-            let gamma = ((1.0 + sz) / 2.0).sqrt();
-            let w = &mut self.wbar[r];
-            w[0] = (s[0] / ns + z[0] / nz) / (2.0 * gamma);
-            for k in 1..cone.dim {
-                w[k] = (s[k] / ns - z[k] / nz) / (2.0 * gamma);
-            }
-            self.eta.push((ds / dz).sqrt().sqrt());
+            };
+            self.eta.push(eta);
         }
         true
     }
@@ -443,9 +456,10 @@ impl Scaling {
     /// v ← W v (`inverse`: W⁻¹ v), cone by cone.
     fn apply(&self, cones: &[Cone], v: &mut [f64], inverse: bool) {
         for (k, cone) in cones.iter().enumerate() {
-            let r = cone.start..cone.start + cone.dim;
             if cone.soc {
-                soc_apply(self.eta[k], &self.wbar[r.clone()], &mut v[r], inverse);
+                with_rows!(cone, |r| {
+                    soc_apply(self.eta[k], &self.wbar[r.clone()], &mut v[r], inverse)
+                });
             } else {
                 let v = &mut v[cone.start];
                 *v = if inverse {
@@ -466,18 +480,38 @@ impl Scaling {
                 v[cone.start] *= eta2;
                 continue;
             }
-            let r = cone.start..cone.start + cone.dim;
-            let (w, v) = (&self.wbar[r.clone()], &mut v[r]);
-            let wv = 2.0 * dot(w, v);
-            v[0] = eta2 * (wv * w[0] - v[0]);
-            for k in 1..v.len() {
-                v[k] = eta2 * (wv * w[k] + v[k]);
-            }
+            with_rows!(cone, |r| {
+                let (w, v) = (&self.wbar[r.clone()], &mut v[r]);
+                let wv = 2.0 * dot(w, v);
+                v[0] = eta2 * (wv * w[0] - v[0]);
+                for k in 1..v.len() {
+                    v[k] = eta2 * (wv * w[k] + v[k]);
+                }
+            });
         }
     }
 }
 
+/// One second-order cone's scaling at (s, z): w̄ into `w`, and η; `None` if either point
+/// has left the cone's interior.
+#[inline(always)]
+fn soc_scaling(s: &[f64], z: &[f64], w: &mut [f64]) -> Option<f64> {
+    let (ds, dz) = (soc_det(s), soc_det(z));
+    if !(ds > 0.0 && dz > 0.0 && s[0] > 0.0 && z[0] > 0.0) {
+        return None;
+    }
+    let (ns, nz) = (ds.sqrt(), dz.sqrt());
+    let sz: f64 = s.iter().zip(z).map(|(a, b)| a * b).sum::<f64>() / (ns * nz);
+    let gamma = ((1.0 + sz) / 2.0).sqrt();
+    w[0] = (s[0] / ns + z[0] / nz) / (2.0 * gamma);
+    for k in 1..w.len() {
+        w[k] = (s[k] / ns - z[k] / nz) / (2.0 * gamma);
+    }
+    Some((ds / dz).sqrt().sqrt())
+}
+
 /// v ← W v (or W⁻¹ v) for one second-order cone's scaling η, w̄.
+#[inline(always)]
 fn soc_apply(eta: f64, w: &[f64], v: &mut [f64], inverse: bool) {
     let w1v1: f64 = w[1..].iter().zip(&v[1..]).map(|(a, b)| a * b).sum();
     let (sign, scale) = if inverse {
@@ -497,37 +531,39 @@ fn soc_apply(eta: f64, w: &[f64], v: &mut [f64], inverse: bool) {
 /// u ∘ v, the Jordan product, cone by cone.
 fn jordan(cones: &[Cone], u: &[f64], v: &[f64], out: &mut [f64]) {
     for cone in cones {
-        let r = cone.start..cone.start + cone.dim;
-        let (u, v) = (&u[r.clone()], &v[r.clone()]);
-        let out = &mut out[r];
         if !cone.soc {
-            out[0] = u[0] * v[0];
+            out[cone.start] = u[cone.start] * v[cone.start];
             continue;
         }
-        out[0] = dot(u, v);
-        for k in 1..cone.dim {
-            out[k] = u[0] * v[k] + v[0] * u[k];
-        }
+        with_rows!(cone, |r| {
+            let (u, v) = (&u[r.clone()], &v[r.clone()]);
+            let out = &mut out[r];
+            out[0] = dot(u, v);
+            for k in 1..out.len() {
+                out[k] = u[0] * v[k] + v[0] * u[k];
+            }
+        });
     }
 }
 
 /// x with λ ∘ x = r, cone by cone.
 fn jordan_solve(cones: &[Cone], lambda: &[f64], r: &[f64], out: &mut [f64]) {
     for cone in cones {
-        let rg = cone.start..cone.start + cone.dim;
-        let (l, r) = (&lambda[rg.clone()], &r[rg.clone()]);
-        let out = &mut out[rg];
         if !cone.soc {
-            out[0] = r[0] / l[0];
+            out[cone.start] = r[cone.start] / lambda[cone.start];
             continue;
         }
-        let det = soc_det(l);
-        let l1r1: f64 = l[1..].iter().zip(&r[1..]).map(|(a, b)| a * b).sum();
-        let x0 = (l[0] * r[0] - l1r1) / det;
-        out[0] = x0;
-        for k in 1..cone.dim {
-            out[k] = (r[k] - x0 * l[k]) / l[0];
-        }
+        with_rows!(cone, |rg| {
+            let (l, r) = (&lambda[rg.clone()], &r[rg.clone()]);
+            let out = &mut out[rg];
+            let det = soc_det(l);
+            let l1r1: f64 = l[1..].iter().zip(&r[1..]).map(|(a, b)| a * b).sum();
+            let x0 = (l[0] * r[0] - l1r1) / det;
+            out[0] = x0;
+            for k in 1..out.len() {
+                out[k] = (r[k] - x0 * l[k]) / l[0];
+            }
+        });
     }
 }
 
@@ -535,31 +571,37 @@ fn jordan_solve(cones: &[Cone], lambda: &[f64], r: &[f64], out: &mut [f64]) {
 fn max_step(cones: &[Cone], u: &[f64], du: &[f64], cap: f64) -> f64 {
     let mut alpha = cap;
     for cone in cones {
-        let r = cone.start..cone.start + cone.dim;
-        let (u, du) = (&u[r.clone()], &du[r]);
         if !cone.soc {
-            if du[0] < 0.0 {
-                alpha = alpha.min(-u[0] / du[0]);
+            let (u, du) = (u[cone.start], du[cone.start]);
+            if du < 0.0 {
+                alpha = alpha.min(-u / du);
             }
             continue;
         }
-        // (u₀ + α du₀)² − ‖u₁ + α du₁‖² ≥ 0 and u₀ + α du₀ ≥ 0.
-        if du[0] < 0.0 {
-            alpha = alpha.min(-u[0] / du[0]);
-        }
-        let qa = soc_det(du);
-        let qb = 2.0 * (u[0] * du[0] - dot(&u[1..], &du[1..]));
-        let qc = soc_det(u).max(0.0);
-        let disc = qb * qb - 4.0 * qa * qc;
-        if disc < 0.0 {
-            continue; // qa > 0: the quadratic never vanishes
-        }
-        let root = disc.sqrt();
-        let q = -0.5 * (qb + qb.signum() * root);
-        for t in [q / qa, qc / q] {
-            if t.is_finite() && t > 0.0 {
-                alpha = alpha.min(t);
-            }
+        alpha = with_rows!(cone, |r| { soc_step(&u[r.clone()], &du[r], alpha) });
+    }
+    alpha
+}
+
+/// The least of `alpha` and the largest step α with u + α du in the second-order cone.
+#[inline(always)]
+fn soc_step(u: &[f64], du: &[f64], mut alpha: f64) -> f64 {
+    // (u₀ + α du₀)² − ‖u₁ + α du₁‖² ≥ 0 and u₀ + α du₀ ≥ 0.
+    if du[0] < 0.0 {
+        alpha = alpha.min(-u[0] / du[0]);
+    }
+    let qa = soc_det(du);
+    let qb = 2.0 * (u[0] * du[0] - dot(&u[1..], &du[1..]));
+    let qc = soc_det(u).max(0.0);
+    let disc = qb * qb - 4.0 * qa * qc;
+    if disc < 0.0 {
+        return alpha; // qa > 0: the quadratic never vanishes
+    }
+    let root = disc.sqrt();
+    let q = -0.5 * (qb + qb.signum() * root);
+    for t in [q / qa, qc / q] {
+        if t.is_finite() && t > 0.0 {
+            alpha = alpha.min(t);
         }
     }
     alpha
@@ -820,17 +862,19 @@ fn group_w2(
             set(offset, offset, eta2);
             continue;
         }
-        let w = &scaling.wbar[cone.start..cone.start + cone.dim];
-        for a in 0..cone.dim {
-            for b in 0..cone.dim {
-                let j = match (a, b) {
-                    (0, 0) => 1.0,
-                    _ if a == b => -1.0,
-                    _ => 0.0,
-                };
-                set(offset + a, offset + b, eta2 * (2.0 * w[a] * w[b] - j));
+        with_rows!(&cone, |r| {
+            let w = &scaling.wbar[r];
+            for a in 0..w.len() {
+                for b in 0..w.len() {
+                    let j = match (a, b) {
+                        (0, 0) => 1.0,
+                        _ if a == b => -1.0,
+                        _ => 0.0,
+                    };
+                    set(offset + a, offset + b, eta2 * (2.0 * w[a] * w[b] - j));
+                }
             }
-        }
+        });
     }
 }
 
@@ -923,6 +967,33 @@ fn subtract_responses(
     t[(n_eq, n_eq)] -= data.g_shared.dot(fz);
 }
 
+/// t ← t − Pᵀ(WP) over the first `n_eq` rows and columns, summing over P's first `nv` rows
+/// (P's columns are contiguous; `nv` a constant at the call for the usual three).
+#[inline(always)]
+fn subtract_gram(
+    t: &mut nalgebra::SMatrix<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>,
+    p: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+    wp: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+    n_eq: usize,
+    nv: usize,
+) {
+    let (p, wp) = (p.as_slice(), wp.as_slice());
+    for e in 0..n_eq {
+        let pe = &p[e * BLOCK..e * BLOCK + nv];
+        for f in e..n_eq {
+            let wf = &wp[f * BLOCK..f * BLOCK + nv];
+            let mut acc = 0.0;
+            for v in 0..nv {
+                acc += pe[v] * wf[v];
+            }
+            t[(e, f)] -= acc;
+            if f != e {
+                t[(f, e)] -= acc;
+            }
+        }
+    }
+}
+
 /// dx = G_g⁻¹ (r₂ + W² dz) for a square group.
 fn square_x(inverse: &M4, w2: &M4, r2: &VR, dz: &V4) -> V4 {
     inverse * (r2.fixed_rows::<BLOCK>(0) + w2 * dz)
@@ -959,17 +1030,10 @@ impl<'a> Factor<'a> {
             if let Some(inverse) = &data.inverse {
                 // −P_gᵀ W² P_g.
                 let wp = w2 * data.p;
-                for e in 0..n_eq {
-                    for f in e..n_eq {
-                        let mut acc = 0.0;
-                        for v in 0..nv {
-                            acc += data.p[(v, e)] * wp[(v, f)];
-                        }
-                        t[(e, f)] -= acc;
-                        if f != e {
-                            t[(f, e)] -= acc;
-                        }
-                    }
+                if nv == 3 {
+                    subtract_gram(&mut t, &data.p, &wp, n_eq, 3);
+                } else {
+                    subtract_gram(&mut t, &data.p, &wp, n_eq, nv);
                 }
                 groups.push(GroupFactor::Square(inverse));
                 continue;
@@ -1540,7 +1604,11 @@ fn solve_in(
         for r in 0..m {
             bz[r] = -rz[r] - ds[r];
         }
-        factor.newton(&p, &scaling, [bx, by, bz], true, step, wdz, scratch);
+        // Refined (a residual, and a second solve when it is not at rounding) only near the
+        // optimum: before that the step's rounding is far below what the step changes, and
+        // the residual alone was a tenth of the iteration.
+        let refine = rel_gap < 1e-4;
+        factor.newton(&p, &scaling, [bx, by, bz], refine, step, wdz, scratch);
         // ds = W (dc − W dz); the step to the boundary is measured at λ (well centred) in
         // scaled coordinates, on dc − W dz: W maps the cones onto themselves.
         for r in 0..m {
