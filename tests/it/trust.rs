@@ -536,6 +536,56 @@ fn the_walk_reads_regular_files_keeps_os_names_and_skips_pipes() {
 }
 
 #[test]
+fn named_files_are_read_whole_and_only_to_the_limit() {
+    // Through the command line (the path reader, not the in-process one): a regular file one
+    // byte over the limit, one at it but for its newline, and a pipe named on the command line
+    // (read as a stream). Each named file gets its own record, in order.
+    let dir = tempfile::tempdir().unwrap();
+    let limit = grasp::input::MAX_INPUT_BYTES;
+    let big = dir.path().join("big.toml");
+    std::fs::write(&big, "#".repeat(limit + 1)).unwrap();
+    let padded = dir.path().join("padded.toml");
+    let text = example("box-soft-fingers.toml");
+    let pad = limit - text.len() - 1;
+    std::fs::write(&padded, format!("{text}{}\n", "#".repeat(pad))).unwrap();
+    assert_eq!(std::fs::metadata(&padded).unwrap().len() as usize, limit);
+    let fifo = dir.path().join("pipe.toml");
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let writer = {
+        let (fifo, text) = (fifo.clone(), text.clone());
+        std::thread::spawn(move || std::fs::write(fifo, text).unwrap())
+    };
+    let out = grasp_cmd()
+        .arg("analyze")
+        .args([&big, &padded, &fifo])
+        .timeout(std::time::Duration::from_secs(60))
+        .assert()
+        .code(2);
+    writer.join().unwrap();
+    let stdout = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    let message = lines[0]["error"]["message"].as_str().unwrap();
+    assert_eq!(
+        message,
+        format!(
+            "file is {} bytes; grasp files are limited to {limit} bytes",
+            limit + 1
+        )
+    );
+    assert_eq!(lines[1]["force_closure"], true, "{stdout}");
+    assert_eq!(lines[2]["force_closure"], true, "{stdout}");
+    assert_eq!(lines[1]["closure"], lines[2]["closure"], "{stdout}");
+}
+
+#[test]
 fn check_reads_standard_input_with_a_dash() {
     let out = grasp_cmd()
         .args(["check", "-"])
