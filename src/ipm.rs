@@ -1413,7 +1413,6 @@ fn solve_in(
     // A tenth of clarabel's tolerance: where the two are compared, the difference is
     // clarabel's.
     let tol = 0.1 * settings.tolerance;
-    let m = p.g.len();
     let cones = &p.cones;
     let degree = cones.len() as f64;
     work.fit(&p);
@@ -1512,8 +1511,8 @@ fn solve_in(
         p.a_times(&x, ry);
         ry.iter_mut().zip(&p.b).for_each(|(r, b)| *r -= b);
         p.g_times(&x, gx);
-        for r in 0..m {
-            rz[r] = gx[r] + s[r] - p.h[r];
+        for (r, (g, (s, h))) in rz.iter_mut().zip(gx.iter().zip(s.iter().zip(&p.h))) {
+            *r = g + s - h;
         }
         let pcost = dot(&p.c, &x);
         let dcost = -dot(&p.b, &y) - dot(&p.h, &z);
@@ -1574,35 +1573,36 @@ fn solve_in(
         bx.iter_mut().zip(rx.iter()).for_each(|(b, r)| *b = -r);
         by.iter_mut().zip(ry.iter()).for_each(|(b, r)| *b = -r);
         // Predictor: complementarity target 0 (W dc = −s).
-        for r in 0..m {
-            bz[r] = -rz[r] + s[r];
+        for (b, (r, s)) in bz.iter_mut().zip(rz.iter().zip(&s)) {
+            *b = -r + s;
         }
         // (The predictor only sets the centring and the second-order term: no refinement.)
         factor.newton(&p, &scaling, [bx, by, bz], false, affine, wdz_a, scratch);
         // W⁻¹ ds = −λ − W dz.
-        for r in 0..m {
-            sds_a[r] = -lambda[r] - wdz_a[r];
+        for (o, (l, w)) in sds_a.iter_mut().zip(lambda.iter().zip(wdz_a.iter())) {
+            *o = -l - w;
         }
         ds_a.copy_from_slice(sds_a);
         scaling.apply(cones, ds_a, false);
         let alpha_a = max_step(cones, lambda, sds_a, 1.0).min(max_step(cones, lambda, wdz_a, 1.0));
-        let affine_gap: f64 = (0..m)
-            .map(|r| (s[r] + alpha_a * ds_a[r]) * (z[r] + alpha_a * affine.dz[r]))
+        let affine_gap: f64 = (s.iter().zip(ds_a.iter()))
+            .zip(z.iter().zip(&affine.dz))
+            .map(|((s, ds), (z, dz))| (s + alpha_a * ds) * (z + alpha_a * dz))
             .sum();
         let sigma = (affine_gap / gap).clamp(0.0, 1.0).powi(3);
 
         // Corrector: λ∘λ + (W⁻¹ds)∘(W dz) − σμe, all over λ.
         jordan(cones, lambda, lambda, ll);
         jordan(cones, sds_a, wdz_a, cross);
-        for r in 0..m {
-            rc[r] = -ll[r] - cross[r] + sigma * mu * e[r];
+        for (o, (l, (c, e))) in rc.iter_mut().zip(ll.iter().zip(cross.iter().zip(e.iter()))) {
+            *o = -l - c + sigma * mu * e;
         }
         jordan_solve(cones, lambda, rc, dc);
         // W dc, into ds for now.
         ds.copy_from_slice(dc);
         scaling.apply(cones, ds, false);
-        for r in 0..m {
-            bz[r] = -rz[r] - ds[r];
+        for (b, (r, d)) in bz.iter_mut().zip(rz.iter().zip(ds.iter())) {
+            *b = -r - d;
         }
         // Refined (a residual, and a second solve when it is not at rounding) only near the
         // optimum: before that the step's rounding is far below what the step changes, and
@@ -1611,8 +1611,8 @@ fn solve_in(
         factor.newton(&p, &scaling, [bx, by, bz], refine, step, wdz, scratch);
         // ds = W (dc − W dz); the step to the boundary is measured at λ (well centred) in
         // scaled coordinates, on dc − W dz: W maps the cones onto themselves.
-        for r in 0..m {
-            sds[r] = dc[r] - wdz[r];
+        for (o, (d, w)) in sds.iter_mut().zip(dc.iter().zip(wdz.iter())) {
+            *o = d - w;
         }
         ds.copy_from_slice(sds);
         scaling.apply(cones, ds, false);
@@ -1624,9 +1624,11 @@ fn solve_in(
             if alpha.is_nan() || alpha <= 1e-12 {
                 return give_up(best, "stalled", it);
             }
-            for r in 0..m {
-                next_s[r] = s[r] + alpha * ds[r];
-                next_z[r] = z[r] + alpha * step.dz[r];
+            for (o, (v, d)) in next_s.iter_mut().zip(s.iter().zip(ds.iter())) {
+                *o = v + alpha * d;
+            }
+            for (o, (v, d)) in next_z.iter_mut().zip(z.iter().zip(&step.dz)) {
+                *o = v + alpha * d;
             }
             if interior(cones, next_s) && interior(cones, next_z) {
                 break;
