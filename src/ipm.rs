@@ -293,6 +293,14 @@ impl Problem {
                 (None, Some(sp)) => (sp.inverse.transpose() * am, V4::zeros()),
                 (None, None) => (Default::default(), V4::zeros()),
             };
+            let three = inverse.as_ref().filter(|_| nv == 3).map(|inv| Three {
+                inverse: std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)])),
+                p: std::array::from_fn(|e| std::array::from_fn(|v| pm[(v, e)])),
+                a: std::array::from_fn(|e| std::array::from_fn(|v| am[(v, e)])),
+                g_shared: std::array::from_fn(|i| g_shared[i]),
+                vars: std::array::from_fn(|v| vars[v]),
+                rows: std::array::from_fn(|i| row_list.items[i]),
+            });
             data.push(GroupData {
                 nv,
                 rows: row_list,
@@ -303,6 +311,7 @@ impl Problem {
                 p: pm,
                 q,
                 split,
+                three,
             });
         }
         let n_eq = eq_rows.len();
@@ -656,6 +665,52 @@ struct GroupData {
     /// cones first) and extra non-negative rows (a soft finger's second torsion row, a
     /// load's peak and limit rows), solved through a k × k Schur complement.
     split: Option<Split>,
+    /// A square group of three entries (a point contact with friction, the usual group)
+    /// once more, unpadded: the Newton steps take it through [`Three`]'s own code.
+    three: Option<Three>,
+}
+
+/// A square group of three force entries over three cone rows, in plain arrays: the same
+/// G_g⁻¹, P_g and A_g as [`GroupData`]'s, without the padding to four entries and seven
+/// equality rows, and with no sizes to test at run time.
+#[derive(Debug, Clone)]
+struct Three {
+    /// G_g⁻¹, by row.
+    inverse: [[f64; 3]; 3],
+    /// P_g and A_g by equality row: `p[e][v]` is P_g's entry (v, e).
+    p: [[f64; 3]; MAX_EQ],
+    a: [[f64; 3]; MAX_EQ],
+    g_shared: [f64; 3],
+    vars: [usize; 3],
+    rows: [usize; 3],
+}
+
+type M3 = [[f64; 3]; 3];
+
+/// m v.
+#[inline(always)]
+fn mul3(m: &M3, v: &[f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
+}
+
+/// mᵀ v.
+#[inline(always)]
+fn tr_mul3(m: &M3, v: &[f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| m[0][i] * v[0] + m[1][i] * v[1] + m[2][i] * v[2])
+}
+
+#[inline(always)]
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl Three {
+    /// dx = G_g⁻¹ (r₂ + W² dz).
+    #[inline(always)]
+    fn x(&self, w2: &M3, r2: &[f64; 3], dz: &[f64; 3]) -> [f64; 3] {
+        let w = mul3(w2, dz);
+        mul3(&self.inverse, &[r2[0] + w[0], r2[1] + w[1], r2[2] + w[2]])
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -741,6 +796,8 @@ struct Factor<'a> {
     balance: VT,
     /// Per group: W² over its square part, and its extra rows' entries.
     w2: Vec<(M4, V4)>,
+    /// Per group: W² of a [`Three`] group (zeros for the others).
+    w2_three: Vec<M3>,
 }
 
 /// A Newton step's parts.
@@ -1007,6 +1064,7 @@ impl<'a> Factor<'a> {
             lu: nalgebra::SMatrix::<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>::identity().lu(),
             balance: VT::repeat(1.0),
             w2: Vec::with_capacity(p.data.len()),
+            w2_three: Vec::with_capacity(p.data.len()),
         }
     }
 
@@ -1016,10 +1074,33 @@ impl<'a> Factor<'a> {
         let mut t = p.t_const;
         let groups = &mut self.groups;
         let w2s = &mut self.w2;
+        let w3s = &mut self.w2_three;
         groups.clear();
         w2s.clear();
+        w3s.clear();
+        let mut gram = [[0.0; MAX_EQ]; MAX_EQ];
         for data in &p.data {
             let nv = data.nv;
+            if let (Some(three), Some(inverse)) = (&data.three, &data.inverse) {
+                let mut w2 = [[0.0; 3]; 3];
+                group_w2(&p.cones, scaling, data, |i, j, v| w2[i][j] = v);
+                // P_gᵀ W² P_g, summed over these groups and taken from t below (over all
+                // MAX_EQ rows: P_g's padding is zero, so the sizes are constants).
+                let wp = three.p.map(|p| mul3(&w2, &p));
+                // Indexed: constant bounds the compiler unrolls (zipped iterators with a
+                // skip do not, and cost 7 % of the solve).
+                #[allow(clippy::needless_range_loop)]
+                for e in 0..MAX_EQ {
+                    for f in e..MAX_EQ {
+                        gram[e][f] += dot3(&three.p[e], &wp[f]);
+                    }
+                }
+                w2s.push((M4::zeros(), V4::zeros()));
+                w3s.push(w2);
+                groups.push(GroupFactor::Square(inverse));
+                continue;
+            }
+            w3s.push([[0.0; 3]; 3]);
             let (w2, omega) = match (&data.inverse, &data.split) {
                 (Some(_), _) => (square_group_w2(&p.cones, scaling, data), V4::zeros()),
                 (None, Some(sp)) => split_w2(&p.cones, scaling, data, sp),
@@ -1082,6 +1163,14 @@ impl<'a> Factor<'a> {
             // Neither square nor split: Problem::new refuses such groups.
             return false;
         }
+        for e in 0..MAX_EQ {
+            for f in e..MAX_EQ {
+                t[(e, f)] -= gram[e][f];
+                if f != e {
+                    t[(f, e)] -= gram[e][f];
+                }
+            }
+        }
         if !t.iter().all(|v| v.is_finite()) {
             return false;
         }
@@ -1127,6 +1216,23 @@ impl<'a> Factor<'a> {
         // its r₂ kept for the second half).
         own.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
+            if let Some(three) = &data.three {
+                let w2 = &self.w2_three[g];
+                let r1 = three.vars.map(|j| bx[j]);
+                let r2 = three.rows.map(|r| bz[r]);
+                let dz = tr_mul3(&three.inverse, &r1);
+                let x = three.x(w2, &r2, &dz);
+                for (r, a) in rhs.iter_mut().zip(&three.a).take(n_eq) {
+                    *r -= dot3(a, &x);
+                }
+                rhs[n_eq] -= dot3(&three.g_shared, &dz);
+                let mut z = VR::zeros();
+                let mut r = VR::zeros();
+                z.fixed_rows_mut::<3>(0).copy_from_slice(&dz);
+                r.fixed_rows_mut::<3>(0).copy_from_slice(&r2);
+                own.push((V4::zeros(), z, r));
+                continue;
+            }
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
             let r2 = VR::from_fn(|i, _| data.rows.as_slice().get(i).map_or(0.0, |&r| bz[r]));
@@ -1161,6 +1267,23 @@ impl<'a> Factor<'a> {
         for (g, ((gf, data), (x, z, r2))) in
             self.groups.iter().zip(&p.data).zip(own.iter()).enumerate()
         {
+            if let Some(three) = &data.three {
+                let mut dz = [z[0], z[1], z[2]];
+                for (e, p) in three.p.iter().enumerate().take(n_eq) {
+                    for (d, p) in dz.iter_mut().zip(p) {
+                        *d -= p * dy_t[e];
+                    }
+                }
+                let r2 = std::array::from_fn(|i| r2[i] - three.g_shared[i] * dshared);
+                let x = three.x(&self.w2_three[g], &r2, &dz);
+                for (v, &j) in three.vars.iter().enumerate() {
+                    out.dx[j] = x[v];
+                }
+                for (i, &row) in three.rows.iter().enumerate() {
+                    out.dz[row] = dz[i];
+                }
+                continue;
+            }
             let (x, z) = match gf {
                 GroupFactor::Extra { ex, ez, fx, fz, .. } => {
                     (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
