@@ -67,8 +67,6 @@ struct Problem {
     cone_rows: Vec<usize>,
     /// Cone rows: coefficients on the row's group's local variables, then the shared one.
     g: Vec<[f64; BLOCK + 1]>,
-    /// Group of each cone row.
-    row_group: Vec<usize>,
     h: Vec<f64>,
     cones: Vec<Cone>,
     /// Each group's variables (a contact's force entries) from slot 0, unused slots
@@ -219,16 +217,12 @@ impl Problem {
             return None;
         }
         let mut g = vec![[0.0; BLOCK + 1]; cone_rows.len()];
-        let mut row_group = vec![0; cone_rows.len()];
-        for (k, cone) in my_cones.iter().enumerate() {
-            for r in cone.start..cone.start + cone.dim {
-                row_group[r] = cone_group[k];
-                for &(j, v) in sparse(r) {
-                    if j == shared {
-                        g[r][BLOCK] += v;
-                    } else {
-                        g[r][slot[j].1] += v;
-                    }
+        for (r, row) in g.iter_mut().enumerate() {
+            for &(j, v) in sparse(r) {
+                if j == shared {
+                    row[BLOCK] += v;
+                } else {
+                    row[slot[j].1] += v;
                 }
             }
         }
@@ -341,7 +335,6 @@ impl Problem {
             eq_rows,
             cone_rows,
             g,
-            row_group,
             h,
             cones: my_cones,
             groups,
@@ -354,6 +347,14 @@ impl Problem {
     fn g_times(&self, x: &[f64], out: &mut [f64]) {
         let shared = x[self.shared()];
         for (data, vars) in self.data.iter().zip(&self.groups) {
+            if let Some(three) = &data.three {
+                let xv = three.vars.map(|j| x[j]);
+                for &r in &three.rows {
+                    let row = &self.g[r];
+                    out[r] = row[BLOCK] * shared + row[0] * xv[0] + row[1] * xv[1] + row[2] * xv[2];
+                }
+                continue;
+            }
             let vars = &vars[..data.nv];
             for &r in data.rows.as_slice() {
                 let row = &self.g[r];
@@ -366,15 +367,30 @@ impl Problem {
         }
     }
 
-    /// out += Gᵀ z, for rows `g` laid out as the problem's.
-    fn gt_times_add(&self, g: &[[f64; BLOCK + 1]], z: &[f64], out: &mut [f64]) {
+    /// out += Gᵀ z.
+    fn gt_times_add(&self, z: &[f64], out: &mut [f64]) {
         let shared = self.shared();
-        for (r, row) in g.iter().enumerate() {
-            let vars = &self.groups[self.row_group[r]];
-            out[shared] += row[BLOCK] * z[r];
-            for (k, &j) in vars.iter().enumerate() {
-                if j != usize::MAX {
-                    out[j] += row[k] * z[r];
+        for (data, vars) in self.data.iter().zip(&self.groups) {
+            if let Some(three) = &data.three {
+                let mut acc = [0.0; 3];
+                for &r in &three.rows {
+                    let (row, zr) = (&self.g[r], z[r]);
+                    out[shared] += row[BLOCK] * zr;
+                    for k in 0..3 {
+                        acc[k] += row[k] * zr;
+                    }
+                }
+                for (&j, a) in three.vars.iter().zip(acc) {
+                    out[j] += a;
+                }
+                continue;
+            }
+            let vars = &vars[..data.nv];
+            for &r in data.rows.as_slice() {
+                let (row, zr) = (&self.g[r], z[r]);
+                out[shared] += row[BLOCK] * zr;
+                for (k, &j) in vars.iter().enumerate() {
+                    out[j] += row[k] * zr;
                 }
             }
         }
@@ -838,12 +854,20 @@ impl Step {
 /// iterations allocate nothing.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    /// Per group, its response to its own right-hand side (dx, dz, and r₂).
-    own: Vec<(V4, VR, VR)>,
+    /// Per group, its response to its own right-hand side.
+    own: Own,
     /// The refinement's correction and its candidate step.
     correction: Step,
     next: Step,
     res: Residual,
+}
+
+/// Each group's response to its own right-hand side, in group order: (dx, dz, r₂) for a
+/// general group, (dz, r₂) for a [`Three`] (kept apart: it is most groups, and small).
+#[derive(Debug, Clone, Default)]
+struct Own {
+    general: Vec<(V4, VR, VR)>,
+    three: Vec<[[f64; 3]; 2]>,
 }
 
 /// The residual of a step, per block of rows, and its work vectors.
@@ -860,8 +884,10 @@ struct Residual {
 impl Scratch {
     /// Sized for `p`, zeroed.
     fn fit(&mut self, p: &Problem) {
-        self.own.clear();
-        self.own.reserve(p.data.len());
+        self.own.general.clear();
+        self.own.three.clear();
+        self.own.general.reserve(p.data.len());
+        self.own.three.reserve(p.data.len());
         self.correction.fit(p);
         self.next.fit(p);
         let (n, n_eq, m) = (p.n, p.n_eq(), p.g.len());
@@ -1200,13 +1226,7 @@ impl<'a> Factor<'a> {
 
     /// One solve of Aᵀdy + Gᵀdz = bx, A dx = by, G dx − W²dz = bz, from the factors, into
     /// `out`.
-    fn solve_once(
-        &self,
-        p: &Problem,
-        [bx, by, bz]: [&[f64]; 3],
-        out: &mut Step,
-        own: &mut Vec<(V4, VR, VR)>,
-    ) {
+    fn solve_once(&self, p: &Problem, [bx, by, bz]: [&[f64]; 3], out: &mut Step, own: &mut Own) {
         let n_eq = p.n_eq();
         let shared = p.shared();
         let mut rhs = VT::zeros();
@@ -1214,7 +1234,8 @@ impl<'a> Factor<'a> {
         rhs[n_eq] = bx[shared];
         // Each block's response to its own right-hand side (for a square block: dz, and
         // its r₂ kept for the second half).
-        own.clear();
+        own.general.clear();
+        own.three.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             if let Some(three) = &data.three {
                 let w2 = &self.w2_three[g];
@@ -1226,11 +1247,7 @@ impl<'a> Factor<'a> {
                     *r -= dot3(a, &x);
                 }
                 rhs[n_eq] -= dot3(&three.g_shared, &dz);
-                let mut z = VR::zeros();
-                let mut r = VR::zeros();
-                z.fixed_rows_mut::<3>(0).copy_from_slice(&dz);
-                r.fixed_rows_mut::<3>(0).copy_from_slice(&r2);
-                own.push((V4::zeros(), z, r));
+                own.three.push([dz, r2]);
                 continue;
             }
             let vars = &p.groups[g];
@@ -1253,7 +1270,7 @@ impl<'a> Factor<'a> {
                 rhs[eq] -= ax[eq];
             }
             rhs[n_eq] -= data.g_shared.dot(&z);
-            own.push((x, z, r2));
+            own.general.push((x, z, r2));
         }
         let scaled = rhs.component_mul(&self.balance);
         let sol = self
@@ -1264,11 +1281,12 @@ impl<'a> Factor<'a> {
         let dy_t =
             nalgebra::SVector::<f64, MAX_EQ>::from_fn(|i, _| if i < n_eq { sol[i] } else { 0.0 });
         let dshared = sol[n_eq];
-        for (g, ((gf, data), (x, z, r2))) in
-            self.groups.iter().zip(&p.data).zip(own.iter()).enumerate()
-        {
+        let (mut general, mut threes) = (own.general.iter(), own.three.iter());
+        for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             if let Some(three) = &data.three {
-                let mut dz = [z[0], z[1], z[2]];
+                let Some(&[mut dz, r2]) = threes.next() else {
+                    unreachable!("one response per group")
+                };
                 for (e, p) in three.p.iter().enumerate().take(n_eq) {
                     for (d, p) in dz.iter_mut().zip(p) {
                         *d -= p * dy_t[e];
@@ -1284,6 +1302,9 @@ impl<'a> Factor<'a> {
                 }
                 continue;
             }
+            let Some((x, z, r2)) = general.next() else {
+                unreachable!("one response per group")
+            };
             let (x, z) = match gf {
                 GroupFactor::Extra { ex, ez, fx, fz, .. } => {
                     (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
@@ -1376,7 +1397,7 @@ fn residual(
 ) -> f64 {
     s.t.iter_mut().for_each(|v| *v = 0.0);
     p.at_times_add(&step.dy, &mut s.t);
-    p.gt_times_add(&p.g, &step.dz, &mut s.t);
+    p.gt_times_add(&step.dz, &mut s.t);
     for (e, (b, t)) in s.ex.iter_mut().zip(bx.iter().zip(&s.t)) {
         *e = b - t;
     }
@@ -1630,7 +1651,7 @@ fn solve_in(
         // Residuals.
         rx.copy_from_slice(&p.c);
         p.at_times_add(&y, rx);
-        p.gt_times_add(&p.g, &z, rx);
+        p.gt_times_add(&z, rx);
         p.a_times(&x, ry);
         ry.iter_mut().zip(&p.b).for_each(|(r, b)| *r -= b);
         p.g_times(&x, gx);
