@@ -295,6 +295,16 @@ impl Problem {
                 vars: std::array::from_fn(|v| vars[v]),
                 rows: std::array::from_fn(|i| row_list.items[i]),
             });
+            let one = |sp: &Split| match nv {
+                3 => One::new(sp, &pm, &am, &g_shared, vars, &row_list).map(Tight::One3),
+                4 => One::new(sp, &pm, &am, &g_shared, vars, &row_list).map(Tight::One4),
+                _ => None,
+            };
+            let tight = match (three, &split) {
+                (Some(t), _) => Some(Tight::Three(t)),
+                (None, Some(sp)) if sp.k == 1 => one(sp),
+                _ => None,
+            };
             data.push(GroupData {
                 nv,
                 rows: row_list,
@@ -305,7 +315,7 @@ impl Problem {
                 p: pm,
                 q,
                 split,
-                three,
+                tight,
             });
         }
         let n_eq = eq_rows.len();
@@ -347,7 +357,7 @@ impl Problem {
     fn g_times(&self, x: &[f64], out: &mut [f64]) {
         let shared = x[self.shared()];
         for (data, vars) in self.data.iter().zip(&self.groups) {
-            if let Some(three) = &data.three {
+            if let Some(Tight::Three(three)) = &data.tight {
                 let xv = three.vars.map(|j| x[j]);
                 for &r in &three.rows {
                     let row = &self.g[r];
@@ -371,7 +381,7 @@ impl Problem {
     fn gt_times_add(&self, z: &[f64], out: &mut [f64]) {
         let shared = self.shared();
         for (data, vars) in self.data.iter().zip(&self.groups) {
-            if let Some(three) = &data.three {
+            if let Some(Tight::Three(three)) = &data.tight {
                 let mut acc = [0.0; 3];
                 for &r in &three.rows {
                     let (row, zr) = (&self.g[r], z[r]);
@@ -681,9 +691,211 @@ struct GroupData {
     /// cones first) and extra non-negative rows (a soft finger's second torsion row, a
     /// load's peak and limit rows), solved through a k × k Schur complement.
     split: Option<Split>,
-    /// A square group of three entries (a point contact with friction, the usual group)
-    /// once more, unpadded: the Newton steps take it through [`Three`]'s own code.
-    three: Option<Three>,
+    /// The usual groups once more, unpadded, for the Newton steps' own code (see [`Tight`]).
+    tight: Option<Tight>,
+}
+
+/// A group the Newton steps work in plain arrays of its own size, with no sizes to test at
+/// run time: a point contact with friction in space ([`Three`]), and a square group but
+/// for one non-negative row ([`One`]: a soft finger in the margin program, a point contact
+/// under a load's peak row).
+#[derive(Debug, Clone)]
+enum Tight {
+    Three(Three),
+    One3(One<3>),
+    One4(One<4>),
+}
+
+/// A [`Tight`] group's share of one scaling (`None` for the other groups).
+#[derive(Debug, Clone, Copy)]
+enum TightScaling {
+    None,
+    Three(M3),
+    One3(OneScaling<3>),
+    One4(OneScaling<4>),
+}
+
+/// A split group with one extra row, k = 1 in [`Split`]: Ĝ⁻¹, V (one column), P_g and A_g
+/// of its N entries, unpadded; its Schur complement is the scalar vᵀW'²v + ω².
+#[derive(Debug, Clone)]
+struct One<const N: usize> {
+    /// Ĝ⁻¹, by row.
+    inverse: [[f64; N]; N],
+    v: [f64; N],
+    /// P_g and A_g by equality row.
+    p: [[f64; N]; MAX_EQ],
+    a: [[f64; N]; MAX_EQ],
+    /// The shared variable's column over the square rows and on the extra row.
+    g_square: [f64; N],
+    g_extra: f64,
+    vars: [usize; N],
+    /// The program's cone rows of the square part (in its order) and the extra row.
+    rows: [usize; N],
+    extra: usize,
+}
+
+/// What a [`One`] group's solves need at one scaling: W'² over its square part, W'²v, and
+/// the Schur complement s = vᵀW'²v + ω².
+#[derive(Debug, Clone, Copy)]
+struct OneScaling<const N: usize> {
+    w2: [[f64; N]; N],
+    wv: [f64; N],
+    s: f64,
+}
+
+impl<const N: usize> One<N> {
+    fn new(
+        sp: &Split,
+        p: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+        a: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+        g_shared: &VR,
+        vars: &[usize; BLOCK],
+        rows: &Small,
+    ) -> Option<One<N>> {
+        (sp.k == 1).then(|| One {
+            inverse: std::array::from_fn(|i| std::array::from_fn(|j| sp.inverse[(i, j)])),
+            v: std::array::from_fn(|i| sp.v[(i, 0)]),
+            p: std::array::from_fn(|e| std::array::from_fn(|v| p[(v, e)])),
+            a: std::array::from_fn(|e| std::array::from_fn(|v| a[(v, e)])),
+            g_square: std::array::from_fn(|i| g_shared[sp.square[i]]),
+            g_extra: g_shared[sp.extra[0]],
+            vars: std::array::from_fn(|v| vars[v]),
+            rows: std::array::from_fn(|i| rows.items[sp.square[i]]),
+            extra: rows.items[sp.extra[0]],
+        })
+    }
+
+    /// The scaling's share, from W'² over the square part and ω² of the extra row; `None`
+    /// if the Schur complement is not positive.
+    #[inline(always)]
+    fn scaling(&self, w2: [[f64; N]; N], omega: f64) -> Option<OneScaling<N>> {
+        let wv = mul_n(&w2, &self.v);
+        let s = dot_n(&self.v, &wv) + omega;
+        (s > 0.0 && s.is_finite()).then_some(OneScaling { w2, wv, s })
+    }
+
+    /// Its share of the reduced system at W'² (square part, padded) and ω²: P_gᵀW'²P_g −
+    /// mmᵀ/s with m = P_gᵀW'²v (its response to the equality multipliers: r₂ = 0, so y₀ =
+    /// P_g, dz_e = mᵀ/s, dz_s = P_g − v dz_e, and A_g dx = P_gᵀW'²dz_s) added to `gram`; and
+    /// its response to the shared variable, A_g dx and gᵀdz (that column and row of the
+    /// reduced system are equal, as it is symmetric). `None` if s is not positive.
+    #[inline(always)]
+    fn share(
+        &self,
+        w2: &M4,
+        omega: f64,
+        gram: &mut [[f64; MAX_EQ]; MAX_EQ],
+        n_eq: usize,
+    ) -> Option<(OneScaling<N>, ([f64; MAX_EQ], f64))> {
+        let w = self.scaling(
+            std::array::from_fn(|i| std::array::from_fn(|j| w2[(i, j)])),
+            omega,
+        )?;
+        let wp = self.p.map(|p| mul_n(&w.w2, &p));
+        let m = self.p.map(|p| dot_n(&w.wv, &p));
+        #[allow(clippy::needless_range_loop)]
+        for e in 0..MAX_EQ {
+            for f in e..MAX_EQ {
+                gram[e][f] += dot_n(&self.p[e], &wp[f]) - m[e] * m[f] / w.s;
+            }
+        }
+        let (fx, fz, fze) = self.solve(&w, &[0.0; N], &self.g_square, self.g_extra);
+        let mut af = [0.0; MAX_EQ];
+        for (o, a) in af.iter_mut().zip(&self.a).take(n_eq) {
+            *o = dot_n(a, &fx);
+        }
+        Some((w, (af, dot_n(&self.g_square, &fz) + self.g_extra * fze)))
+    }
+
+    /// First half of a Newton solve: the block's response to its own right-hand side,
+    /// taken from `rhs` (A_g dx, and gᵀdz in the shared row); returns what the second half
+    /// needs (r₁, r₂ and r₂ on the extra row).
+    #[inline(always)]
+    fn first(
+        &self,
+        w: &OneScaling<N>,
+        [bx, bz]: [&[f64]; 2],
+        rhs: &mut VT,
+        n_eq: usize,
+    ) -> ([f64; N], [f64; N], f64) {
+        let r1 = self.vars.map(|j| bx[j]);
+        let r2 = self.rows.map(|r| bz[r]);
+        let r2e = bz[self.extra];
+        let (x, dz, dze) = self.solve(w, &r1, &r2, r2e);
+        for (r, a) in rhs.iter_mut().zip(&self.a).take(n_eq) {
+            *r -= dot_n(a, &x);
+        }
+        rhs[n_eq] -= dot_n(&self.g_square, &dz) + self.g_extra * dze;
+        (r1, r2, r2e)
+    }
+
+    /// Second half: the block solved again with the multipliers and the shared variable's
+    /// step in its right-hand side, into `out`.
+    #[inline(always)]
+    fn second(
+        &self,
+        w: &OneScaling<N>,
+        (mut r1, r2, r2e): ([f64; N], [f64; N], f64),
+        dy: &[f64],
+        dshared: f64,
+        out: &mut Step,
+    ) {
+        for (a, &d) in self.a.iter().zip(dy) {
+            for (r, a) in r1.iter_mut().zip(a) {
+                *r -= a * d;
+            }
+        }
+        let r2 = std::array::from_fn(|i| r2[i] - self.g_square[i] * dshared);
+        let (x, dz, dze) = self.solve(w, &r1, &r2, r2e - self.g_extra * dshared);
+        for (&j, x) in self.vars.iter().zip(x) {
+            out.dx[j] = x;
+        }
+        for (&r, z) in self.rows.iter().zip(dz) {
+            out.dz[r] = z;
+        }
+        out.dz[self.extra] = dze;
+    }
+
+    /// (dx, dz over the square rows, dz on the extra row) with G_gᵀ dz = r₁ and
+    /// G_g dx − W² dz = r₂ (as [`solve_split`], the Schur complement a scalar).
+    #[inline(always)]
+    fn solve(
+        &self,
+        w: &OneScaling<N>,
+        r1: &[f64; N],
+        r2: &[f64; N],
+        r2e: f64,
+    ) -> ([f64; N], [f64; N], f64) {
+        let y0 = tr_mul_n(&self.inverse, r1);
+        let wy = mul_n(&w.w2, &y0);
+        let t: [f64; N] = std::array::from_fn(|i| r2[i] + wy[i]);
+        let dze = (dot_n(&self.v, &t) - r2e) / w.s;
+        let dzs: [f64; N] = std::array::from_fn(|i| y0[i] - self.v[i] * dze);
+        let wz = mul_n(&w.w2, &dzs);
+        let dx = mul_n(&self.inverse, &std::array::from_fn(|i| r2[i] + wz[i]));
+        (dx, dzs, dze)
+    }
+}
+
+#[inline(always)]
+fn mul_n<const N: usize>(m: &[[f64; N]; N], v: &[f64; N]) -> [f64; N] {
+    std::array::from_fn(|i| dot_n(&m[i], v))
+}
+
+#[inline(always)]
+fn tr_mul_n<const N: usize>(m: &[[f64; N]; N], v: &[f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (row, &x) in m.iter().zip(v) {
+        for (o, r) in out.iter_mut().zip(row) {
+            *o += r * x;
+        }
+    }
+    out
+}
+
+#[inline(always)]
+fn dot_n<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
+    a.iter().zip(b).fold(0.0, |acc, (x, y)| acc + x * y)
 }
 
 /// A square group of three force entries over three cone rows, in plain arrays: the same
@@ -813,7 +1025,7 @@ struct Factor<'a> {
     /// Per group: W² over its square part, and its extra rows' entries.
     w2: Vec<(M4, V4)>,
     /// Per group: W² of a [`Three`] group (zeros for the others).
-    w2_three: Vec<M3>,
+    tight: Vec<TightScaling>,
 }
 
 /// A Newton step's parts.
@@ -868,6 +1080,8 @@ struct Scratch {
 struct Own {
     general: Vec<(V4, VR, VR)>,
     three: Vec<[[f64; 3]; 2]>,
+    one3: Vec<([f64; 3], [f64; 3], f64)>,
+    one4: Vec<([f64; 4], [f64; 4], f64)>,
 }
 
 /// The residual of a step, per block of rows, and its work vectors.
@@ -886,6 +1100,8 @@ impl Scratch {
     fn fit(&mut self, p: &Problem) {
         self.own.general.clear();
         self.own.three.clear();
+        self.own.one3.clear();
+        self.own.one4.clear();
         self.own.general.reserve(p.data.len());
         self.own.three.reserve(p.data.len());
         self.correction.fit(p);
@@ -913,6 +1129,8 @@ impl Scratch {
 #[allow(clippy::large_enum_variant)]
 enum GroupFactor<'a> {
     Square(&'a M4),
+    /// A [`One`] group: its factor is its [`TightScaling`].
+    Tight,
     /// A split group: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
     /// responses.
     Extra {
@@ -1090,7 +1308,7 @@ impl<'a> Factor<'a> {
             lu: nalgebra::SMatrix::<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>::identity().lu(),
             balance: VT::repeat(1.0),
             w2: Vec::with_capacity(p.data.len()),
-            w2_three: Vec::with_capacity(p.data.len()),
+            tight: Vec::with_capacity(p.data.len()),
         }
     }
 
@@ -1100,14 +1318,14 @@ impl<'a> Factor<'a> {
         let mut t = p.t_const;
         let groups = &mut self.groups;
         let w2s = &mut self.w2;
-        let w3s = &mut self.w2_three;
+        let tights = &mut self.tight;
         groups.clear();
         w2s.clear();
-        w3s.clear();
+        tights.clear();
         let mut gram = [[0.0; MAX_EQ]; MAX_EQ];
         for data in &p.data {
             let nv = data.nv;
-            if let (Some(three), Some(inverse)) = (&data.three, &data.inverse) {
+            if let (Some(Tight::Three(three)), Some(inverse)) = (&data.tight, &data.inverse) {
                 let mut w2 = [[0.0; 3]; 3];
                 group_w2(&p.cones, scaling, data, |i, j, v| w2[i][j] = v);
                 // P_gᵀ W² P_g, summed over these groups and taken from t below (over all
@@ -1122,11 +1340,38 @@ impl<'a> Factor<'a> {
                     }
                 }
                 w2s.push((M4::zeros(), V4::zeros()));
-                w3s.push(w2);
+                tights.push(TightScaling::Three(w2));
                 groups.push(GroupFactor::Square(inverse));
                 continue;
             }
-            w3s.push([[0.0; 3]; 3]);
+            if let (Some(tight @ (Tight::One3(_) | Tight::One4(_))), Some(sp)) =
+                (&data.tight, &data.split)
+            {
+                let (w2, omega) = split_w2(&p.cones, scaling, data, sp);
+                let shared = match tight {
+                    Tight::One3(one) => one.share(&w2, omega[0], &mut gram, n_eq).map(|(w, s)| {
+                        tights.push(TightScaling::One3(w));
+                        s
+                    }),
+                    Tight::One4(one) => one.share(&w2, omega[0], &mut gram, n_eq).map(|(w, s)| {
+                        tights.push(TightScaling::One4(w));
+                        s
+                    }),
+                    Tight::Three(_) => unreachable!("matched above"),
+                };
+                let Some((af, ff)) = shared else {
+                    return false;
+                };
+                for e in 0..n_eq {
+                    t[(e, n_eq)] -= af[e];
+                    t[(n_eq, e)] -= af[e];
+                }
+                t[(n_eq, n_eq)] -= ff;
+                w2s.push((M4::zeros(), V4::zeros()));
+                groups.push(GroupFactor::Tight);
+                continue;
+            }
+            tights.push(TightScaling::None);
             let (w2, omega) = match (&data.inverse, &data.split) {
                 (Some(_), _) => (square_group_w2(&p.cones, scaling, data), V4::zeros()),
                 (None, Some(sp)) => split_w2(&p.cones, scaling, data, sp),
@@ -1236,9 +1481,24 @@ impl<'a> Factor<'a> {
         // its r₂ kept for the second half).
         own.general.clear();
         own.three.clear();
+        own.one3.clear();
+        own.one4.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
-            if let Some(three) = &data.three {
-                let w2 = &self.w2_three[g];
+            match (&data.tight, &self.tight[g]) {
+                (Some(Tight::One3(one)), TightScaling::One3(w)) => {
+                    own.one3.push(one.first(w, [bx, bz], &mut rhs, n_eq));
+                    continue;
+                }
+                (Some(Tight::One4(one)), TightScaling::One4(w)) => {
+                    own.one4.push(one.first(w, [bx, bz], &mut rhs, n_eq));
+                    continue;
+                }
+                _ => {}
+            }
+            if let Some(Tight::Three(three)) = &data.tight {
+                let TightScaling::Three(w2) = &self.tight[g] else {
+                    unreachable!("a three-entry group's scaling")
+                };
                 let r1 = three.vars.map(|j| bx[j]);
                 let r2 = three.rows.map(|r| bz[r]);
                 let dz = tr_mul3(&three.inverse, &r1);
@@ -1264,6 +1524,7 @@ impl<'a> Factor<'a> {
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz);
                     (x, z)
                 }
+                GroupFactor::Tight => unreachable!("a tight group is solved above"),
             };
             let ax = data.a.tr_mul(&x);
             for eq in 0..n_eq {
@@ -1282,8 +1543,27 @@ impl<'a> Factor<'a> {
             nalgebra::SVector::<f64, MAX_EQ>::from_fn(|i, _| if i < n_eq { sol[i] } else { 0.0 });
         let dshared = sol[n_eq];
         let (mut general, mut threes) = (own.general.iter(), own.three.iter());
+        let (mut one3, mut one4) = (own.one3.iter(), own.one4.iter());
+        let dy = &sol.as_slice()[..n_eq];
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
-            if let Some(three) = &data.three {
+            match (&data.tight, &self.tight[g]) {
+                (Some(Tight::One3(one)), TightScaling::One3(w)) => {
+                    let Some(&kept) = one3.next() else {
+                        unreachable!("one response per group")
+                    };
+                    one.second(w, kept, dy, dshared, out);
+                    continue;
+                }
+                (Some(Tight::One4(one)), TightScaling::One4(w)) => {
+                    let Some(&kept) = one4.next() else {
+                        unreachable!("one response per group")
+                    };
+                    one.second(w, kept, dy, dshared, out);
+                    continue;
+                }
+                _ => {}
+            }
+            if let Some(Tight::Three(three)) = &data.tight {
                 let Some(&[mut dz, r2]) = threes.next() else {
                     unreachable!("one response per group")
                 };
@@ -1293,7 +1573,10 @@ impl<'a> Factor<'a> {
                     }
                 }
                 let r2 = std::array::from_fn(|i| r2[i] - three.g_shared[i] * dshared);
-                let x = three.x(&self.w2_three[g], &r2, &dz);
+                let TightScaling::Three(w2) = &self.tight[g] else {
+                    unreachable!("a three-entry group's scaling")
+                };
+                let x = three.x(w2, &r2, &dz);
                 for (v, &j) in three.vars.iter().enumerate() {
                     out.dx[j] = x[v];
                 }
@@ -1317,6 +1600,7 @@ impl<'a> Factor<'a> {
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz4);
                     (x, z)
                 }
+                GroupFactor::Tight => unreachable!("a tight group is solved above"),
             };
             let vars = &p.groups[g];
             for v in 0..data.nv {
