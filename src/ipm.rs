@@ -295,14 +295,19 @@ impl Problem {
                 vars: std::array::from_fn(|v| vars[v]),
                 rows: std::array::from_fn(|i| row_list.items[i]),
             });
-            let one = |sp: &Split| match nv {
-                3 => One::new(sp, &pm, &am, &g_shared, vars, &row_list).map(Tight::One3),
-                4 => One::new(sp, &pm, &am, &g_shared, vars, &row_list).map(Tight::One4),
-                _ => None,
+            let few = |sp: &Split| {
+                let (g, r) = (&g_shared, &row_list);
+                match (nv, sp.k) {
+                    (3, 1) => Few::new(sp, &pm, &am, g, vars, r).map(Tight::One3),
+                    (4, 1) => Few::new(sp, &pm, &am, g, vars, r).map(Tight::One4),
+                    (3, 2) => Few::new(sp, &pm, &am, g, vars, r).map(Tight::Two3),
+                    (4, 2) => Few::new(sp, &pm, &am, g, vars, r).map(Tight::Two4),
+                    _ => None,
+                }
             };
             let tight = match (three, &split) {
                 (Some(t), _) => Some(Tight::Three(t)),
-                (None, Some(sp)) if sp.k == 1 => one(sp),
+                (None, Some(sp)) => few(sp),
                 _ => None,
             };
             data.push(GroupData {
@@ -702,8 +707,10 @@ struct GroupData {
 #[derive(Debug, Clone)]
 enum Tight {
     Three(Three),
-    One3(One<3>),
-    One4(One<4>),
+    One3(Few<3, 1>),
+    One4(Few<4, 1>),
+    Two3(Few<3, 2>),
+    Two4(Few<4, 2>),
 }
 
 /// A [`Tight`] group's share of one scaling (`None` for the other groups).
@@ -711,39 +718,46 @@ enum Tight {
 enum TightScaling {
     None,
     Three(M3),
-    One3(OneScaling<3>),
-    One4(OneScaling<4>),
+    One3(FewScaling<3, 1>),
+    One4(FewScaling<4, 1>),
+    Two3(FewScaling<3, 2>),
+    Two4(FewScaling<4, 2>),
 }
 
-/// A split group with one extra row, k = 1 in [`Split`]: Ĝ⁻¹, V (one column), P_g and A_g
-/// of its N entries, unpadded; its Schur complement is the scalar vᵀW'²v + ω².
+/// A split group with K ≤ 2 extra rows ([`Split`]): Ĝ⁻¹, V (K columns), P_g and A_g of its
+/// N entries, unpadded; its Schur complement S = VᵀW'²V + Ω² is K × K.
 #[derive(Debug, Clone)]
-struct One<const N: usize> {
+struct Few<const N: usize, const K: usize> {
     /// Ĝ⁻¹, by row.
     inverse: [[f64; N]; N],
-    v: [f64; N],
+    /// V by column.
+    v: [[f64; N]; K],
     /// P_g and A_g by equality row.
     p: [[f64; N]; MAX_EQ],
     a: [[f64; N]; MAX_EQ],
-    /// The shared variable's column over the square rows and on the extra row.
+    /// The shared variable's column over the square rows and on the extra rows.
     g_square: [f64; N],
-    g_extra: f64,
+    g_extra: [f64; K],
     vars: [usize; N],
-    /// The program's cone rows of the square part (in its order) and the extra row.
+    /// The program's cone rows of the square part (in its order) and the extra rows.
     rows: [usize; N],
-    extra: usize,
+    extra: [usize; K],
 }
 
-/// What a [`One`] group's solves need at one scaling: W'² over its square part, W'²v, and
-/// the Schur complement s = vᵀW'²v + ω².
+/// What a [`Few`] group's solves need at one scaling: W'² over its square part, W'²V, and
+/// the Cholesky factor of S (lower, by row).
 #[derive(Debug, Clone, Copy)]
-struct OneScaling<const N: usize> {
+struct FewScaling<const N: usize, const K: usize> {
     w2: [[f64; N]; N],
-    wv: [f64; N],
-    s: f64,
+    wv: [[f64; N]; K],
+    chol: [[f64; K]; K],
 }
 
-impl<const N: usize> One<N> {
+/// What the second half of a solve needs of a [`Few`] group's first: r₁, r₂ and r₂ on
+/// the extra rows.
+type FewKept<const N: usize, const K: usize> = ([f64; N], [f64; N], [f64; K]);
+
+impl<const N: usize, const K: usize> Few<N, K> {
     fn new(
         sp: &Split,
         p: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
@@ -751,81 +765,137 @@ impl<const N: usize> One<N> {
         g_shared: &VR,
         vars: &[usize; BLOCK],
         rows: &Small,
-    ) -> Option<One<N>> {
-        (sp.k == 1).then(|| One {
+    ) -> Option<Few<N, K>> {
+        (sp.k == K).then(|| Few {
             inverse: std::array::from_fn(|i| std::array::from_fn(|j| sp.inverse[(i, j)])),
-            v: std::array::from_fn(|i| sp.v[(i, 0)]),
+            v: std::array::from_fn(|j| std::array::from_fn(|i| sp.v[(i, j)])),
             p: std::array::from_fn(|e| std::array::from_fn(|v| p[(v, e)])),
             a: std::array::from_fn(|e| std::array::from_fn(|v| a[(v, e)])),
             g_square: std::array::from_fn(|i| g_shared[sp.square[i]]),
-            g_extra: g_shared[sp.extra[0]],
+            g_extra: std::array::from_fn(|j| g_shared[sp.extra[j]]),
             vars: std::array::from_fn(|v| vars[v]),
             rows: std::array::from_fn(|i| rows.items[sp.square[i]]),
-            extra: rows.items[sp.extra[0]],
+            extra: std::array::from_fn(|j| rows.items[sp.extra[j]]),
         })
     }
 
-    /// The scaling's share, from W'² over the square part and ω² of the extra row; `None`
-    /// if the Schur complement is not positive.
+    /// The scaling's share, from W'² over the square part and Ω² of the extra rows; `None`
+    /// if S is not positive definite.
     #[inline(always)]
-    fn scaling(&self, w2: [[f64; N]; N], omega: f64) -> Option<OneScaling<N>> {
-        let wv = mul_n(&w2, &self.v);
-        let s = dot_n(&self.v, &wv) + omega;
-        (s > 0.0 && s.is_finite()).then_some(OneScaling { w2, wv, s })
+    fn scaling(&self, w2: [[f64; N]; N], omega: &V4) -> Option<FewScaling<N, K>> {
+        let wv = self.v.map(|v| mul_n(&w2, &v));
+        let mut s = [[0.0; K]; K];
+        for i in 0..K {
+            for j in 0..K {
+                s[i][j] = dot_n(&self.v[i], &wv[j]);
+            }
+            s[i][i] += omega[i];
+        }
+        // Cholesky by hand: K is 1 or 2.
+        let mut l = [[0.0; K]; K];
+        for i in 0..K {
+            for j in 0..=i {
+                let mut sum = s[i][j];
+                for (a, b) in l[i][..j].iter().zip(&l[j][..j]) {
+                    sum -= a * b;
+                }
+                if i == j {
+                    if !(sum > 0.0 && sum.is_finite()) {
+                        return None;
+                    }
+                    l[i][i] = sum.sqrt();
+                } else {
+                    l[i][j] = sum / l[j][j];
+                }
+            }
+        }
+        Some(FewScaling { w2, wv, chol: l })
     }
 
-    /// Its share of the reduced system at W'² (square part, padded) and ω²: P_gᵀW'²P_g −
-    /// mmᵀ/s with m = P_gᵀW'²v (its response to the equality multipliers: r₂ = 0, so y₀ =
-    /// P_g, dz_e = mᵀ/s, dz_s = P_g − v dz_e, and A_g dx = P_gᵀW'²dz_s) added to `gram`; and
-    /// its response to the shared variable, A_g dx and gᵀdz (that column and row of the
-    /// reduced system are equal, as it is symmetric). `None` if s is not positive.
+    /// (dx, dz over the square rows, dz on the extra rows) with G_gᵀ dz = r₁ and
+    /// G_g dx − W² dz = r₂ (as [`solve_split`]).
+    #[inline(always)]
+    fn solve(
+        &self,
+        w: &FewScaling<N, K>,
+        r1: &[f64; N],
+        r2: &[f64; N],
+        r2e: &[f64; K],
+    ) -> ([f64; N], [f64; N], [f64; K]) {
+        let y0 = tr_mul_n(&self.inverse, r1);
+        let wy = mul_n(&w.w2, &y0);
+        let t: [f64; N] = std::array::from_fn(|i| r2[i] + wy[i]);
+        let rhs = std::array::from_fn(|j| dot_n(&self.v[j], &t) - r2e[j]);
+        let dze = chol_solve(&w.chol, rhs);
+        let mut dzs = y0;
+        for (v, d) in self.v.iter().zip(dze) {
+            for (z, v) in dzs.iter_mut().zip(v) {
+                *z -= v * d;
+            }
+        }
+        let wz = mul_n(&w.w2, &dzs);
+        let dx = mul_n(&self.inverse, &std::array::from_fn(|i| r2[i] + wz[i]));
+        (dx, dzs, dze)
+    }
+
+    /// Its share of the reduced system at W'² (square part, padded) and Ω²: P_gᵀW'²P_g −
+    /// MᵀS⁻¹M with M = VᵀW'²P_g (its response to the equality multipliers: r₂ = 0, so
+    /// y₀ = P_g, dz_e = S⁻¹M, dz_s = P_g − V dz_e, and A_g dx = P_gᵀW'²dz_s) added to
+    /// `gram`; and its response to the shared variable, A_g dx and gᵀdz (that column and
+    /// row of the reduced system are equal, as it is symmetric). `None` if S is not
+    /// positive definite.
     #[inline(always)]
     fn share(
         &self,
         w2: &M4,
-        omega: f64,
+        omega: &V4,
         gram: &mut [[f64; MAX_EQ]; MAX_EQ],
         n_eq: usize,
-    ) -> Option<(OneScaling<N>, ([f64; MAX_EQ], f64))> {
+    ) -> Option<(FewScaling<N, K>, ([f64; MAX_EQ], f64))> {
         let w = self.scaling(
             std::array::from_fn(|i| std::array::from_fn(|j| w2[(i, j)])),
             omega,
         )?;
         let wp = self.p.map(|p| mul_n(&w.w2, &p));
-        let m = self.p.map(|p| dot_n(&w.wv, &p));
+        // M by column (one per equality row), and S⁻¹M.
+        let m = self.p.map(|p| w.wv.map(|wv| dot_n(&wv, &p)));
+        let c = m.map(|m| chol_solve(&w.chol, m));
         #[allow(clippy::needless_range_loop)]
         for e in 0..MAX_EQ {
             for f in e..MAX_EQ {
-                gram[e][f] += dot_n(&self.p[e], &wp[f]) - m[e] * m[f] / w.s;
+                gram[e][f] += dot_n(&self.p[e], &wp[f]) - dot_n(&m[e], &c[f]);
             }
         }
-        let (fx, fz, fze) = self.solve(&w, &[0.0; N], &self.g_square, self.g_extra);
+        let (fx, fz, fze) = self.solve(&w, &[0.0; N], &self.g_square, &self.g_extra);
         let mut af = [0.0; MAX_EQ];
         for (o, a) in af.iter_mut().zip(&self.a).take(n_eq) {
             *o = dot_n(a, &fx);
         }
-        Some((w, (af, dot_n(&self.g_square, &fz) + self.g_extra * fze)))
+        Some((
+            w,
+            (af, dot_n(&self.g_square, &fz) + dot_n(&self.g_extra, &fze)),
+        ))
     }
 
     /// First half of a Newton solve: the block's response to its own right-hand side,
     /// taken from `rhs` (A_g dx, and gᵀdz in the shared row); returns what the second half
-    /// needs (r₁, r₂ and r₂ on the extra row).
+    /// needs.
     #[inline(always)]
     fn first(
         &self,
-        w: &OneScaling<N>,
+        w: &FewScaling<N, K>,
         [bx, bz]: [&[f64]; 2],
         rhs: &mut VT,
         n_eq: usize,
-    ) -> ([f64; N], [f64; N], f64) {
+    ) -> FewKept<N, K> {
         let r1 = self.vars.map(|j| bx[j]);
         let r2 = self.rows.map(|r| bz[r]);
-        let r2e = bz[self.extra];
-        let (x, dz, dze) = self.solve(w, &r1, &r2, r2e);
+        let r2e = self.extra.map(|r| bz[r]);
+        let (x, dz, dze) = self.solve(w, &r1, &r2, &r2e);
         for (r, a) in rhs.iter_mut().zip(&self.a).take(n_eq) {
             *r -= dot_n(a, &x);
         }
-        rhs[n_eq] -= dot_n(&self.g_square, &dz) + self.g_extra * dze;
+        rhs[n_eq] -= dot_n(&self.g_square, &dz) + dot_n(&self.g_extra, &dze);
         (r1, r2, r2e)
     }
 
@@ -834,8 +904,8 @@ impl<const N: usize> One<N> {
     #[inline(always)]
     fn second(
         &self,
-        w: &OneScaling<N>,
-        (mut r1, r2, r2e): ([f64; N], [f64; N], f64),
+        w: &FewScaling<N, K>,
+        (mut r1, r2, r2e): FewKept<N, K>,
         dy: &[f64],
         dshared: f64,
         out: &mut Step,
@@ -846,35 +916,36 @@ impl<const N: usize> One<N> {
             }
         }
         let r2 = std::array::from_fn(|i| r2[i] - self.g_square[i] * dshared);
-        let (x, dz, dze) = self.solve(w, &r1, &r2, r2e - self.g_extra * dshared);
+        let r2e = std::array::from_fn(|j| r2e[j] - self.g_extra[j] * dshared);
+        let (x, dz, dze) = self.solve(w, &r1, &r2, &r2e);
         for (&j, x) in self.vars.iter().zip(x) {
             out.dx[j] = x;
         }
         for (&r, z) in self.rows.iter().zip(dz) {
             out.dz[r] = z;
         }
-        out.dz[self.extra] = dze;
+        for (&r, z) in self.extra.iter().zip(dze) {
+            out.dz[r] = z;
+        }
     }
+}
 
-    /// (dx, dz over the square rows, dz on the extra row) with G_gᵀ dz = r₁ and
-    /// G_g dx − W² dz = r₂ (as [`solve_split`], the Schur complement a scalar).
-    #[inline(always)]
-    fn solve(
-        &self,
-        w: &OneScaling<N>,
-        r1: &[f64; N],
-        r2: &[f64; N],
-        r2e: f64,
-    ) -> ([f64; N], [f64; N], f64) {
-        let y0 = tr_mul_n(&self.inverse, r1);
-        let wy = mul_n(&w.w2, &y0);
-        let t: [f64; N] = std::array::from_fn(|i| r2[i] + wy[i]);
-        let dze = (dot_n(&self.v, &t) - r2e) / w.s;
-        let dzs: [f64; N] = std::array::from_fn(|i| y0[i] - self.v[i] * dze);
-        let wz = mul_n(&w.w2, &dzs);
-        let dx = mul_n(&self.inverse, &std::array::from_fn(|i| r2[i] + wz[i]));
-        (dx, dzs, dze)
+/// x with L Lᵀ x = b, L lower (by row).
+#[inline(always)]
+fn chol_solve<const K: usize>(l: &[[f64; K]; K], mut b: [f64; K]) -> [f64; K] {
+    for i in 0..K {
+        for k in 0..i {
+            b[i] -= l[i][k] * b[k];
+        }
+        b[i] /= l[i][i];
     }
+    for i in (0..K).rev() {
+        for k in i + 1..K {
+            b[i] -= l[k][i] * b[k];
+        }
+        b[i] /= l[i][i];
+    }
+    b
 }
 
 #[inline(always)]
@@ -1080,8 +1151,10 @@ struct Scratch {
 struct Own {
     general: Vec<(V4, VR, VR)>,
     three: Vec<[[f64; 3]; 2]>,
-    one3: Vec<([f64; 3], [f64; 3], f64)>,
-    one4: Vec<([f64; 4], [f64; 4], f64)>,
+    one3: Vec<FewKept<3, 1>>,
+    one4: Vec<FewKept<4, 1>>,
+    two3: Vec<FewKept<3, 2>>,
+    two4: Vec<FewKept<4, 2>>,
 }
 
 /// The residual of a step, per block of rows, and its work vectors.
@@ -1102,6 +1175,8 @@ impl Scratch {
         self.own.three.clear();
         self.own.one3.clear();
         self.own.one4.clear();
+        self.own.two3.clear();
+        self.own.two4.clear();
         self.own.general.reserve(p.data.len());
         self.own.three.reserve(p.data.len());
         self.correction.fit(p);
@@ -1344,20 +1419,27 @@ impl<'a> Factor<'a> {
                 groups.push(GroupFactor::Square(inverse));
                 continue;
             }
-            if let (Some(tight @ (Tight::One3(_) | Tight::One4(_))), Some(sp)) =
-                (&data.tight, &data.split)
-            {
+            if let (Some(tight), Some(sp)) = (&data.tight, &data.split) {
                 let (w2, omega) = split_w2(&p.cones, scaling, data, sp);
+                let g = &mut gram;
                 let shared = match tight {
-                    Tight::One3(one) => one.share(&w2, omega[0], &mut gram, n_eq).map(|(w, s)| {
+                    Tight::One3(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
                         tights.push(TightScaling::One3(w));
                         s
                     }),
-                    Tight::One4(one) => one.share(&w2, omega[0], &mut gram, n_eq).map(|(w, s)| {
+                    Tight::One4(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
                         tights.push(TightScaling::One4(w));
                         s
                     }),
-                    Tight::Three(_) => unreachable!("matched above"),
+                    Tight::Two3(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
+                        tights.push(TightScaling::Two3(w));
+                        s
+                    }),
+                    Tight::Two4(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
+                        tights.push(TightScaling::Two4(w));
+                        s
+                    }),
+                    Tight::Three(_) => unreachable!("a square group has no split"),
                 };
                 let Some((af, ff)) = shared else {
                     return false;
@@ -1483,6 +1565,8 @@ impl<'a> Factor<'a> {
         own.three.clear();
         own.one3.clear();
         own.one4.clear();
+        own.two3.clear();
+        own.two4.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             match (&data.tight, &self.tight[g]) {
                 (Some(Tight::One3(one)), TightScaling::One3(w)) => {
@@ -1491,6 +1575,14 @@ impl<'a> Factor<'a> {
                 }
                 (Some(Tight::One4(one)), TightScaling::One4(w)) => {
                     own.one4.push(one.first(w, [bx, bz], &mut rhs, n_eq));
+                    continue;
+                }
+                (Some(Tight::Two3(two)), TightScaling::Two3(w)) => {
+                    own.two3.push(two.first(w, [bx, bz], &mut rhs, n_eq));
+                    continue;
+                }
+                (Some(Tight::Two4(two)), TightScaling::Two4(w)) => {
+                    own.two4.push(two.first(w, [bx, bz], &mut rhs, n_eq));
                     continue;
                 }
                 _ => {}
@@ -1544,6 +1636,7 @@ impl<'a> Factor<'a> {
         let dshared = sol[n_eq];
         let (mut general, mut threes) = (own.general.iter(), own.three.iter());
         let (mut one3, mut one4) = (own.one3.iter(), own.one4.iter());
+        let (mut two3, mut two4) = (own.two3.iter(), own.two4.iter());
         let dy = &sol.as_slice()[..n_eq];
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             match (&data.tight, &self.tight[g]) {
@@ -1559,6 +1652,20 @@ impl<'a> Factor<'a> {
                         unreachable!("one response per group")
                     };
                     one.second(w, kept, dy, dshared, out);
+                    continue;
+                }
+                (Some(Tight::Two3(two)), TightScaling::Two3(w)) => {
+                    let Some(&kept) = two3.next() else {
+                        unreachable!("one response per group")
+                    };
+                    two.second(w, kept, dy, dshared, out);
+                    continue;
+                }
+                (Some(Tight::Two4(two)), TightScaling::Two4(w)) => {
+                    let Some(&kept) = two4.next() else {
+                        unreachable!("one response per group")
+                    };
+                    two.second(w, kept, dy, dshared, out);
                     continue;
                 }
                 _ => {}
