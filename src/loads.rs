@@ -15,11 +15,6 @@ use crate::settings::Settings;
 use crate::socp::{Attempt, Failure, Program, Status};
 use crate::vector;
 
-/// Contacts from which a feasible load goes to the dedicated solver first: `load/*` in
-/// `benches/analyze.rs` (soft fingers) had clarabel faster at 4 and 16 contacts, the
-/// dedicated solver at 64 and 256.
-const DEDICATED_LOADS_FROM: usize = 32;
-
 /// Why a load is not held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LoadReason {
@@ -175,11 +170,11 @@ pub fn least_grip(
     let mut built: Vec<(Formulation, (Variables, Program))> = Vec::new();
     // The dedicated solver has no infeasibility detection: on a load that cannot be held it
     // runs until its iterates diverge (6–24 iterations in tests/it/solver.rs, clarabel then
-    // decides in about 8). It also starts this program infeasible and needs ~13 iterations
-    // to clarabel's 9, so it only pays on many contacts (README, "Speed"). It goes first
-    // where the program is known to be feasible (a force-closure grasp, no limits) and has
-    // at least DEDICATED_LOADS_FROM contacts; elsewhere clarabel alone.
-    let first = feasible && map.models.len() >= DEDICATED_LOADS_FROM;
+    // decides in about 8). So it goes first only where the program is known to be feasible
+    // (a force-closure grasp, no limits); there it takes ~12 iterations to clarabel's ~10
+    // and is still 1.3–1.8× faster from 4 contacts up (README, "Speed"). Elsewhere
+    // clarabel alone.
+    let first = feasible;
     let stages = crate::program::stages_for(&settings.solver)
         .filter(|(_, a)| first || *a != Attempt::Dedicated);
     for (formulation, attempt) in stages {

@@ -331,18 +331,19 @@ fn verdicts_at_every_scale_match_clarabel_alone() {
     assert!(n > 700 && closed > 100, "{n} grasps, {closed} closed");
 }
 
-/// Loads on force-closure grasps of 32–96 contacts, where the dedicated solver goes first:
+/// Loads on force-closure grasps of 4–96 contacts, where the dedicated solver goes first:
 /// the same verdicts and peaks (to 1e-8) as clarabel alone, and the balancing forces pass
 /// the independent check (`check_certificate` checks loads too).
 #[test]
-fn many_contact_loads_match_clarabel_alone() {
+fn loads_on_closed_grasps_match_clarabel_alone() {
     let on = options();
     let mut off = on.clone();
     off.settings.solver.dedicated = false;
     let mut rng = XorShift::new(32);
     let mut held = 0;
-    for (round, k) in [32, 40, 64, 96].into_iter().enumerate() {
-        let kinds = [[1].as_slice(), &[2], &[0, 1, 2], &[1, 2]][round];
+    let sizes = [4, 5, 6, 8, 12, 16, 24, 32, 40, 64, 96];
+    for (round, &k) in sizes.iter().enumerate() {
+        let kinds = [[1].as_slice(), &[2], &[0, 1, 2], &[1, 2]][round % 4];
         let text = toml(&random_contacts(&mut rng, k, kinds), "", false)
             + "[[load]]\nwrench = [0.3, -0.2, -9.81, 0.05, 0.02, -0.01]\n\
                [[load]]\nmass = 2.0\ncenter_of_mass = [0.1, 0.0, 0.2]\n";
@@ -365,7 +366,7 @@ fn many_contact_loads_match_clarabel_alone() {
         }
         check_certificate(&analyze_text(&text));
     }
-    assert_eq!(held, 8);
+    assert_eq!(held, 2 * sizes.len());
 }
 
 /// Two tiny-friction contacts in the plane (μ ≈ 1e-5, an adversarial review's case): the
