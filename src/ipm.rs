@@ -1010,6 +1010,47 @@ impl Three {
         let w = mul3(w2, dz);
         mul3(&self.inverse, &[r2[0] + w[0], r2[1] + w[1], r2[2] + w[2]])
     }
+
+    /// First half of a Newton solve: the block's response to its own right-hand side
+    /// (dz = G_g⁻ᵀ r₁, dx from it), taken from `rhs`; returns dz and r₂ for the second.
+    #[inline(always)]
+    fn first(&self, w2: &M3, [bx, bz]: [&[f64]; 2], rhs: &mut VT, n_eq: usize) -> [[f64; 3]; 2] {
+        let r1 = self.vars.map(|j| bx[j]);
+        let r2 = self.rows.map(|r| bz[r]);
+        let dz = tr_mul3(&self.inverse, &r1);
+        let x = self.x(w2, &r2, &dz);
+        for (r, a) in rhs.iter_mut().zip(&self.a).take(n_eq) {
+            *r -= dot3(a, &x);
+        }
+        rhs[n_eq] -= dot3(&self.g_shared, &dz);
+        [dz, r2]
+    }
+
+    /// Second half: dz = G_g⁻ᵀ(r₁ − A_gᵀdy) = dz₀ − P_g dy, and dx with the shared
+    /// variable's step in r₂, into `out`.
+    #[inline(always)]
+    fn second(
+        &self,
+        w2: &M3,
+        [mut dz, r2]: [[f64; 3]; 2],
+        dy: &[f64],
+        dshared: f64,
+        out: &mut Step,
+    ) {
+        for (p, &d) in self.p.iter().zip(dy) {
+            for (z, p) in dz.iter_mut().zip(p) {
+                *z -= p * d;
+            }
+        }
+        let r2 = std::array::from_fn(|i| r2[i] - self.g_shared[i] * dshared);
+        let x = self.x(w2, &r2, &dz);
+        for (&j, x) in self.vars.iter().zip(x) {
+            out.dx[j] = x;
+        }
+        for (&r, z) in self.rows.iter().zip(dz) {
+            out.dz[r] = z;
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -1569,6 +1610,10 @@ impl<'a> Factor<'a> {
         own.two4.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             match (&data.tight, &self.tight[g]) {
+                (Some(Tight::Three(three)), TightScaling::Three(w2)) => {
+                    own.three.push(three.first(w2, [bx, bz], &mut rhs, n_eq));
+                    continue;
+                }
                 (Some(Tight::One3(one)), TightScaling::One3(w)) => {
                     own.one3.push(one.first(w, [bx, bz], &mut rhs, n_eq));
                     continue;
@@ -1586,21 +1631,6 @@ impl<'a> Factor<'a> {
                     continue;
                 }
                 _ => {}
-            }
-            if let Some(Tight::Three(three)) = &data.tight {
-                let TightScaling::Three(w2) = &self.tight[g] else {
-                    unreachable!("a three-entry group's scaling")
-                };
-                let r1 = three.vars.map(|j| bx[j]);
-                let r2 = three.rows.map(|r| bz[r]);
-                let dz = tr_mul3(&three.inverse, &r1);
-                let x = three.x(w2, &r2, &dz);
-                for (r, a) in rhs.iter_mut().zip(&three.a).take(n_eq) {
-                    *r -= dot3(a, &x);
-                }
-                rhs[n_eq] -= dot3(&three.g_shared, &dz);
-                own.three.push([dz, r2]);
-                continue;
             }
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
@@ -1640,6 +1670,13 @@ impl<'a> Factor<'a> {
         let dy = &sol.as_slice()[..n_eq];
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
             match (&data.tight, &self.tight[g]) {
+                (Some(Tight::Three(three)), TightScaling::Three(w2)) => {
+                    let Some(&kept) = threes.next() else {
+                        unreachable!("one response per group")
+                    };
+                    three.second(w2, kept, dy, dshared, out);
+                    continue;
+                }
                 (Some(Tight::One3(one)), TightScaling::One3(w)) => {
                     let Some(&kept) = one3.next() else {
                         unreachable!("one response per group")
@@ -1669,28 +1706,6 @@ impl<'a> Factor<'a> {
                     continue;
                 }
                 _ => {}
-            }
-            if let Some(Tight::Three(three)) = &data.tight {
-                let Some(&[mut dz, r2]) = threes.next() else {
-                    unreachable!("one response per group")
-                };
-                for (e, p) in three.p.iter().enumerate().take(n_eq) {
-                    for (d, p) in dz.iter_mut().zip(p) {
-                        *d -= p * dy_t[e];
-                    }
-                }
-                let r2 = std::array::from_fn(|i| r2[i] - three.g_shared[i] * dshared);
-                let TightScaling::Three(w2) = &self.tight[g] else {
-                    unreachable!("a three-entry group's scaling")
-                };
-                let x = three.x(w2, &r2, &dz);
-                for (v, &j) in three.vars.iter().enumerate() {
-                    out.dx[j] = x[v];
-                }
-                for (i, &row) in three.rows.iter().enumerate() {
-                    out.dz[row] = dz[i];
-                }
-                continue;
             }
             let Some((x, z, r2)) = general.next() else {
                 unreachable!("one response per group")
