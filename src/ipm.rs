@@ -1129,6 +1129,11 @@ fn split(
 /// through W⁻² instead (the normal equations) loses the digits the last iterations need.
 /// What remains is a system in the equality multipliers and the shared variable, of size
 /// n_eq + 1 (at most 8), equilibrated and solved by LU.
+///
+/// The usual groups ([`Tight`]: a point contact with friction, a soft finger, either under
+/// a load's peak row) are worked in plain arrays of their own size; the padded nalgebra
+/// blocks are kept for the rest. Their share of the reduced system is accumulated apart
+/// and subtracted once.
 struct Factor<'a> {
     groups: Vec<GroupFactor<'a>>,
     lu: nalgebra::LU<f64, nalgebra::Const<{ MAX_EQ + 1 }>, nalgebra::Const<{ MAX_EQ + 1 }>>,
@@ -1385,8 +1390,7 @@ fn subtract_responses(
 }
 
 /// t ← t − Pᵀ(WP) over the first `n_eq` rows and columns, summing over P's first `nv` rows
-/// (P's columns are contiguous; `nv` a constant at the call for the usual three).
-#[inline(always)]
+/// (P's columns are contiguous).
 fn subtract_gram(
     t: &mut nalgebra::SMatrix<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>,
     p: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
@@ -1504,12 +1508,9 @@ impl<'a> Factor<'a> {
             w2s.push((w2, omega));
             if let Some(inverse) = &data.inverse {
                 // −P_gᵀ W² P_g.
+                // (Three-entry groups take the unpadded path above.)
                 let wp = w2 * data.p;
-                if nv == 3 {
-                    subtract_gram(&mut t, &data.p, &wp, n_eq, 3);
-                } else {
-                    subtract_gram(&mut t, &data.p, &wp, n_eq, nv);
-                }
+                subtract_gram(&mut t, &data.p, &wp, n_eq, nv);
                 groups.push(GroupFactor::Square(inverse));
                 continue;
             }
