@@ -1245,23 +1245,24 @@ impl Scratch {
 /// A group's factor: only G_g⁻¹ when G_g is square (its solves are in closed form); for a
 /// split group, its Schur complement's factor and its responses to the equality multipliers
 /// (one column each) and to the shared variable.
-// Kept inline, not boxed: a solve walks them all once per Newton step, and a box per split
-// group per iteration would cost more than the padding of the square ones.
-#[allow(clippy::large_enum_variant)]
 enum GroupFactor<'a> {
     Square(&'a M4),
-    /// A [`One`] group: its factor is its [`TightScaling`].
+    /// A [`Tight`] group: its factor is its [`TightScaling`].
     Tight,
-    /// A split group: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
-    /// responses.
-    Extra {
-        split: &'a Split,
-        schur: nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
-        ex: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
-        ez: nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
-        fx: V4,
-        fz: VR,
-    },
+    /// A split group the tight path does not take (boxed: they are rare, and inline their
+    /// 900 bytes made every group's entry that large, a megabyte at 1,024 contacts).
+    Extra(Box<ExtraFactor<'a>>),
+}
+
+/// A split group's factor: the Cholesky factor of S = VᵀW'²V + Ω² (k × k, padded), and the
+/// responses.
+struct ExtraFactor<'a> {
+    split: &'a Split,
+    schur: nalgebra::Cholesky<f64, nalgebra::Const<BLOCK>>,
+    ex: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
+    ez: nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
+    fx: V4,
+    fz: VR,
 }
 
 /// W² over a group's rows, cone by cone in closed form: W = η H(w̄) with
@@ -1545,14 +1546,14 @@ impl<'a> Factor<'a> {
                 }
                 let (fx, fz) = solve(&V4::zeros(), &data.g_shared);
                 subtract_responses(&mut t, data, n_eq, &ex, &ez, &fx, &fz);
-                groups.push(GroupFactor::Extra {
+                groups.push(GroupFactor::Extra(Box::new(ExtraFactor {
                     split: sp,
                     schur,
                     ex,
                     ez,
                     fx,
                     fz,
-                });
+                })));
                 continue;
             }
             // Neither square nor split: Problem::new refuses such groups.
@@ -1637,8 +1638,8 @@ impl<'a> Factor<'a> {
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
             let r2 = VR::from_fn(|i, _| data.rows.as_slice().get(i).map_or(0.0, |&r| bz[r]));
             let (x, z) = match gf {
-                GroupFactor::Extra { split, schur, .. } => {
-                    solve_split(data, split, schur, &self.w2[g].0, &r1, &r2)
+                GroupFactor::Extra(f) => {
+                    solve_split(data, f.split, &f.schur, &self.w2[g].0, &r1, &r2)
                 }
                 GroupFactor::Square(inverse) => {
                     let dz = inverse.tr_mul(&r1);
@@ -1712,9 +1713,10 @@ impl<'a> Factor<'a> {
                 unreachable!("one response per group")
             };
             let (x, z) = match gf {
-                GroupFactor::Extra { ex, ez, fx, fz, .. } => {
-                    (x - ex * dy_t - fx * dshared, z - ez * dy_t - fz * dshared)
-                }
+                GroupFactor::Extra(f) => (
+                    x - f.ex * dy_t - f.fx * dshared,
+                    z - f.ez * dy_t - f.fz * dshared,
+                ),
                 GroupFactor::Square(inverse) => {
                     let dz4 = z.fixed_rows::<BLOCK>(0) - data.p * dy_t;
                     let r2 = r2 - data.g_shared * dshared;
