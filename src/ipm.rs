@@ -900,16 +900,15 @@ impl<const N: usize, const K: usize> Few<N, K> {
     }
 
     /// Second half: the block solved again with the multipliers and the shared variable's
-    /// step in its right-hand side, into `out`.
+    /// step in its right-hand side, into `out` (true: done).
     #[inline(always)]
     fn second(
         &self,
         w: &FewScaling<N, K>,
         (mut r1, r2, r2e): FewKept<N, K>,
-        dy: &[f64],
-        dshared: f64,
+        (dy, dshared): (&[f64], f64),
         out: &mut Step,
-    ) {
+    ) -> bool {
         for (a, &d) in self.a.iter().zip(dy) {
             for (r, a) in r1.iter_mut().zip(a) {
                 *r -= a * d;
@@ -927,7 +926,19 @@ impl<const N: usize, const K: usize> Few<N, K> {
         for (&r, z) in self.extra.iter().zip(dze) {
             out.dz[r] = z;
         }
+        true
     }
+}
+
+/// The next response a tight group's first half kept (one per group of its kind, in order).
+fn kept<T: Copy>(it: &mut std::slice::Iter<T>) -> T {
+    *it.next().expect("one response per group")
+}
+
+/// `v.push(x)`, and true: a tight group's first half is done.
+fn push<T>(v: &mut Vec<T>, x: T) -> bool {
+    v.push(x);
+    true
 }
 
 /// x with L Lᵀ x = b, L lower (by row).
@@ -1027,16 +1038,15 @@ impl Three {
     }
 
     /// Second half: dz = G_g⁻ᵀ(r₁ − A_gᵀdy) = dz₀ − P_g dy, and dx with the shared
-    /// variable's step in r₂, into `out`.
+    /// variable's step in r₂, into `out` (true: done).
     #[inline(always)]
     fn second(
         &self,
         w2: &M3,
         [mut dz, r2]: [[f64; 3]; 2],
-        dy: &[f64],
-        dshared: f64,
+        (dy, dshared): (&[f64], f64),
         out: &mut Step,
-    ) {
+    ) -> bool {
         for (p, &d) in self.p.iter().zip(dy) {
             for (z, p) in dz.iter_mut().zip(p) {
                 *z -= p * d;
@@ -1050,6 +1060,7 @@ impl Three {
         for (&r, z) in self.rows.iter().zip(dz) {
             out.dz[r] = z;
         }
+        true
     }
 }
 
@@ -1611,28 +1622,27 @@ impl<'a> Factor<'a> {
         own.two3.clear();
         own.two4.clear();
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
-            match (&data.tight, &self.tight[g]) {
-                (Some(Tight::Three(three)), TightScaling::Three(w2)) => {
-                    own.three.push(three.first(w2, [bx, bz], &mut rhs, n_eq));
-                    continue;
+            let (b, r) = ([bx, bz], &mut rhs);
+            let tight = match (&data.tight, &self.tight[g]) {
+                (Some(Tight::Three(f)), TightScaling::Three(w)) => {
+                    push(&mut own.three, f.first(w, b, r, n_eq))
                 }
-                (Some(Tight::One3(one)), TightScaling::One3(w)) => {
-                    own.one3.push(one.first(w, [bx, bz], &mut rhs, n_eq));
-                    continue;
+                (Some(Tight::One3(f)), TightScaling::One3(w)) => {
+                    push(&mut own.one3, f.first(w, b, r, n_eq))
                 }
-                (Some(Tight::One4(one)), TightScaling::One4(w)) => {
-                    own.one4.push(one.first(w, [bx, bz], &mut rhs, n_eq));
-                    continue;
+                (Some(Tight::One4(f)), TightScaling::One4(w)) => {
+                    push(&mut own.one4, f.first(w, b, r, n_eq))
                 }
-                (Some(Tight::Two3(two)), TightScaling::Two3(w)) => {
-                    own.two3.push(two.first(w, [bx, bz], &mut rhs, n_eq));
-                    continue;
+                (Some(Tight::Two3(f)), TightScaling::Two3(w)) => {
+                    push(&mut own.two3, f.first(w, b, r, n_eq))
                 }
-                (Some(Tight::Two4(two)), TightScaling::Two4(w)) => {
-                    own.two4.push(two.first(w, [bx, bz], &mut rhs, n_eq));
-                    continue;
+                (Some(Tight::Two4(f)), TightScaling::Two4(w)) => {
+                    push(&mut own.two4, f.first(w, b, r, n_eq))
                 }
-                _ => {}
+                _ => false,
+            };
+            if tight {
+                continue;
             }
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
@@ -1671,43 +1681,27 @@ impl<'a> Factor<'a> {
         let (mut two3, mut two4) = (own.two3.iter(), own.two4.iter());
         let dy = &sol.as_slice()[..n_eq];
         for (g, (gf, data)) in self.groups.iter().zip(&p.data).enumerate() {
-            match (&data.tight, &self.tight[g]) {
-                (Some(Tight::Three(three)), TightScaling::Three(w2)) => {
-                    let Some(&kept) = threes.next() else {
-                        unreachable!("one response per group")
-                    };
-                    three.second(w2, kept, dy, dshared, out);
-                    continue;
+            let b = (dy, dshared);
+            let tight = match (&data.tight, &self.tight[g]) {
+                (Some(Tight::Three(f)), TightScaling::Three(w)) => {
+                    f.second(w, kept(&mut threes), b, out)
                 }
-                (Some(Tight::One3(one)), TightScaling::One3(w)) => {
-                    let Some(&kept) = one3.next() else {
-                        unreachable!("one response per group")
-                    };
-                    one.second(w, kept, dy, dshared, out);
-                    continue;
+                (Some(Tight::One3(f)), TightScaling::One3(w)) => {
+                    f.second(w, kept(&mut one3), b, out)
                 }
-                (Some(Tight::One4(one)), TightScaling::One4(w)) => {
-                    let Some(&kept) = one4.next() else {
-                        unreachable!("one response per group")
-                    };
-                    one.second(w, kept, dy, dshared, out);
-                    continue;
+                (Some(Tight::One4(f)), TightScaling::One4(w)) => {
+                    f.second(w, kept(&mut one4), b, out)
                 }
-                (Some(Tight::Two3(two)), TightScaling::Two3(w)) => {
-                    let Some(&kept) = two3.next() else {
-                        unreachable!("one response per group")
-                    };
-                    two.second(w, kept, dy, dshared, out);
-                    continue;
+                (Some(Tight::Two3(f)), TightScaling::Two3(w)) => {
+                    f.second(w, kept(&mut two3), b, out)
                 }
-                (Some(Tight::Two4(two)), TightScaling::Two4(w)) => {
-                    let Some(&kept) = two4.next() else {
-                        unreachable!("one response per group")
-                    };
-                    two.second(w, kept, dy, dshared, out);
-                    continue;
+                (Some(Tight::Two4(f)), TightScaling::Two4(w)) => {
+                    f.second(w, kept(&mut two4), b, out)
                 }
-                _ => {}
+                _ => false,
+            };
+            if tight {
+                continue;
             }
             let Some((x, z, r2)) = general.next() else {
                 unreachable!("one response per group")

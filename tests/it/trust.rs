@@ -504,6 +504,15 @@ fn an_unreadable_directory_is_reported_by_name() {
     );
 }
 
+/// A named pipe at `path` (by the system's `mkfifo`).
+fn mkfifo(path: &std::path::Path) {
+    assert!(std::process::Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .unwrap()
+        .success());
+}
+
 #[test]
 fn the_walk_reads_regular_files_keeps_os_names_and_skips_pipes() {
     use std::os::unix::ffi::OsStrExt;
@@ -513,11 +522,7 @@ fn the_walk_reads_regular_files_keeps_os_names_and_skips_pipes() {
         .join(std::ffi::OsStr::from_bytes(b"odd-\xff.toml"));
     std::fs::write(&odd, example("box-soft-fingers.toml")).unwrap();
     let fifo = dir.path().join("pipe.toml");
-    assert!(std::process::Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap()
-        .success());
+    mkfifo(&fifo);
     std::os::unix::fs::symlink(&odd, dir.path().join("link.toml")).unwrap();
     let out = grasp_cmd()
         .arg("check")
@@ -550,11 +555,7 @@ fn named_files_are_read_whole_and_only_to_the_limit() {
     std::fs::write(&padded, format!("{text}{}\n", "#".repeat(pad))).unwrap();
     assert_eq!(std::fs::metadata(&padded).unwrap().len() as usize, limit);
     let fifo = dir.path().join("pipe.toml");
-    assert!(std::process::Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap()
-        .success());
+    mkfifo(&fifo);
     let writer = {
         let (fifo, text) = (fifo.clone(), text.clone());
         std::thread::spawn(move || std::fs::write(fifo, text).unwrap())
