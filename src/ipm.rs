@@ -362,13 +362,21 @@ impl Problem {
     fn g_times(&self, x: &[f64], out: &mut [f64]) {
         let shared = x[self.shared()];
         for (data, vars) in self.data.iter().zip(&self.groups) {
-            if let Some(Tight::Three(three)) = &data.tight {
-                let xv = three.vars.map(|j| x[j]);
-                for &r in &three.rows {
-                    let row = &self.g[r];
-                    out[r] = row[BLOCK] * shared + row[0] * xv[0] + row[1] * xv[1] + row[2] * xv[2];
+            let rows = data.rows.as_slice();
+            match &data.tight {
+                Some(Tight::Three(Three { vars, rows, .. })) => {
+                    rows_times(&self.g, vars, rows, x, shared, out);
+                    continue;
                 }
-                continue;
+                Some(Tight::One3(Few { vars, .. }) | Tight::Two3(Few { vars, .. })) => {
+                    rows_times(&self.g, vars, rows, x, shared, out);
+                    continue;
+                }
+                Some(Tight::One4(Few { vars, .. }) | Tight::Two4(Few { vars, .. })) => {
+                    rows_times(&self.g, vars, rows, x, shared, out);
+                    continue;
+                }
+                None => {}
             }
             let vars = &vars[..data.nv];
             for &r in data.rows.as_slice() {
@@ -386,19 +394,21 @@ impl Problem {
     fn gt_times_add(&self, z: &[f64], out: &mut [f64]) {
         let shared = self.shared();
         for (data, vars) in self.data.iter().zip(&self.groups) {
-            if let Some(Tight::Three(three)) = &data.tight {
-                let mut acc = [0.0; 3];
-                for &r in &three.rows {
-                    let (row, zr) = (&self.g[r], z[r]);
-                    out[shared] += row[BLOCK] * zr;
-                    for k in 0..3 {
-                        acc[k] += row[k] * zr;
-                    }
+            let rows = data.rows.as_slice();
+            match &data.tight {
+                Some(Tight::Three(Three { vars, rows, .. })) => {
+                    rows_t_times_add(&self.g, vars, rows, z, shared, out);
+                    continue;
                 }
-                for (&j, a) in three.vars.iter().zip(acc) {
-                    out[j] += a;
+                Some(Tight::One3(Few { vars, .. }) | Tight::Two3(Few { vars, .. })) => {
+                    rows_t_times_add(&self.g, vars, rows, z, shared, out);
+                    continue;
                 }
-                continue;
+                Some(Tight::One4(Few { vars, .. }) | Tight::Two4(Few { vars, .. })) => {
+                    rows_t_times_add(&self.g, vars, rows, z, shared, out);
+                    continue;
+                }
+                None => {}
             }
             let vars = &vars[..data.nv];
             for &r in data.rows.as_slice() {
@@ -423,6 +433,51 @@ impl Problem {
                 *o += a * v;
             }
         }
+    }
+}
+
+/// G x over one group's `rows`, its N entries `vars` a constant number (a tight group).
+#[inline(always)]
+fn rows_times<const N: usize>(
+    g: &[[f64; BLOCK + 1]],
+    vars: &[usize; N],
+    rows: &[usize],
+    x: &[f64],
+    shared: f64,
+    out: &mut [f64],
+) {
+    let xv = vars.map(|j| x[j]);
+    for &r in rows {
+        let row = &g[r];
+        let mut v = row[BLOCK] * shared;
+        for k in 0..N {
+            v += row[k] * xv[k];
+        }
+        out[r] = v;
+    }
+}
+
+/// out += Gᵀ z over one group's `rows` (see [`rows_times`]); `shared` is the shared
+/// variable's index.
+#[inline(always)]
+fn rows_t_times_add<const N: usize>(
+    g: &[[f64; BLOCK + 1]],
+    vars: &[usize; N],
+    rows: &[usize],
+    z: &[f64],
+    shared: usize,
+    out: &mut [f64],
+) {
+    let mut acc = [0.0; N];
+    for &r in rows {
+        let (row, zr) = (&g[r], z[r]);
+        out[shared] += row[BLOCK] * zr;
+        for k in 0..N {
+            acc[k] += row[k] * zr;
+        }
+    }
+    for (&j, a) in vars.iter().zip(acc) {
+        out[j] += a;
     }
 }
 
