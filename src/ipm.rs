@@ -43,6 +43,21 @@ macro_rules! with_rows {
     }};
 }
 
+/// `$body` with `$f` the group of a [`Tight`], whichever its size: the same code for each
+/// (their entries and sizes differ in type, so a closure or trait object would lose the
+/// constant sizes the loops unroll on).
+macro_rules! on_tight {
+    ($tight:expr, |$f:ident| $body:block) => {
+        match $tight {
+            Tight::Three($f) => $body,
+            Tight::One3($f) => $body,
+            Tight::One4($f) => $body,
+            Tight::Two3($f) => $body,
+            Tight::Two4($f) => $body,
+        }
+    };
+}
+
 /// A cone of the program, over a run of consecutive cone rows.
 #[derive(Debug, Clone, Copy)]
 struct Cone {
@@ -363,20 +378,11 @@ impl Problem {
         let shared = x[self.shared()];
         for (data, vars) in self.data.iter().zip(&self.groups) {
             let rows = data.rows.as_slice();
-            match &data.tight {
-                Some(Tight::Three(Three { vars, rows, .. })) => {
-                    rows_times(&self.g, vars, rows, x, shared, out);
-                    continue;
-                }
-                Some(Tight::One3(Few { vars, .. }) | Tight::Two3(Few { vars, .. })) => {
-                    rows_times(&self.g, vars, rows, x, shared, out);
-                    continue;
-                }
-                Some(Tight::One4(Few { vars, .. }) | Tight::Two4(Few { vars, .. })) => {
-                    rows_times(&self.g, vars, rows, x, shared, out);
-                    continue;
-                }
-                None => {}
+            if let Some(tight) = &data.tight {
+                on_tight!(tight, |f| {
+                    rows_times(&self.g, &f.vars, rows, x, shared, out)
+                });
+                continue;
             }
             let vars = &vars[..data.nv];
             for &r in data.rows.as_slice() {
@@ -395,20 +401,11 @@ impl Problem {
         let shared = self.shared();
         for (data, vars) in self.data.iter().zip(&self.groups) {
             let rows = data.rows.as_slice();
-            match &data.tight {
-                Some(Tight::Three(Three { vars, rows, .. })) => {
-                    rows_t_times_add(&self.g, vars, rows, z, shared, out);
-                    continue;
-                }
-                Some(Tight::One3(Few { vars, .. }) | Tight::Two3(Few { vars, .. })) => {
-                    rows_t_times_add(&self.g, vars, rows, z, shared, out);
-                    continue;
-                }
-                Some(Tight::One4(Few { vars, .. }) | Tight::Two4(Few { vars, .. })) => {
-                    rows_t_times_add(&self.g, vars, rows, z, shared, out);
-                    continue;
-                }
-                None => {}
+            if let Some(tight) = &data.tight {
+                on_tight!(tight, |f| {
+                    rows_t_times_add(&self.g, &f.vars, rows, z, shared, out)
+                });
+                continue;
             }
             let vars = &vars[..data.nv];
             for &r in data.rows.as_slice() {
@@ -1512,7 +1509,7 @@ impl<'a> Factor<'a> {
         let mut gram = [[0.0; MAX_EQ]; MAX_EQ];
         for data in &p.data {
             let nv = data.nv;
-            if let (Some(Tight::Three(three)), Some(inverse)) = (&data.tight, &data.inverse) {
+            if let Some(Tight::Three(three)) = &data.tight {
                 let mut w2 = [[0.0; 3]; 3];
                 group_w2(&p.cones, scaling, data, |i, j, v| w2[i][j] = v);
                 // P_gᵀ W² P_g, summed over these groups and taken from t below (over all
@@ -1528,7 +1525,7 @@ impl<'a> Factor<'a> {
                 }
                 w2s.push((M4::zeros(), V4::zeros()));
                 tights.push(TightScaling::Three(w2));
-                groups.push(GroupFactor::Square(inverse));
+                groups.push(GroupFactor::Tight);
                 continue;
             }
             if let (Some(tight), Some(sp)) = (&data.tight, &data.split) {
