@@ -68,9 +68,10 @@ impl Source {
                 if meta.is_file() && meta.len() > limit {
                     return Err(too_large(meta.len()).into());
                 }
-                // A regular file's size sizes the buffer, so the bytes come in one `read`
-                // and the end in a second; a pipe or device named on the command line
-                // (`<(…)`) is read as a stream. Either way no more than the limit is read.
+                // A regular file's size sizes the buffer (a four-contact file comes in one
+                // `read` and its end in a second; `take` hides the size, so a larger one
+                // comes in chunks doubling from 8 KiB); a pipe or device named on the command
+                // line (`<(…)`) is read as a stream. Either way no more than the limit is read.
                 let hint = if meta.is_file() { meta.len() + 1 } else { 0 };
                 let mut bytes = Vec::with_capacity(hint as usize);
                 (&mut file)

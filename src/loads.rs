@@ -174,9 +174,8 @@ pub fn least_grip(
     // (a force-closure grasp, no limits); there it takes ~12 iterations to clarabel's ~10
     // and is still 1.2–2.1× faster from 4 contacts up (README, "Speed"). Elsewhere
     // clarabel alone.
-    let first = feasible;
     let stages = crate::program::stages_for(&settings.solver)
-        .filter(|(_, a)| first || *a != Attempt::Dedicated);
+        .filter(|(_, a)| feasible || *a != Attempt::Dedicated);
     for (formulation, attempt) in stages {
         if !built.iter().any(|(f, _)| *f == formulation) {
             let Some(b) = build(formulation) else {
