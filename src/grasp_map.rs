@@ -337,10 +337,12 @@ pub fn centroid_and_spread(positions: &[Vector3<f64>]) -> (Vector3<f64>, f64, bo
     }
 }
 
-/// The SVD of G_c (theory §3), by faer: nalgebra's SVD can return wrong singular values when
-/// vectors are requested (dimforge/nalgebra#1172), which would corrupt ranks. A map with
-/// fewer columns than rows is padded with zero columns so that U is square and its trailing
-/// columns span the left null space.
+/// The SVD of G_c (theory §3). nalgebra's is tried first (half faer's time on the usual
+/// 6 × 12 map) and kept only if it checks: nalgebra's SVD can return wrong singular values
+/// when vectors are requested (dimforge/nalgebra#1172), which would corrupt ranks, so U and
+/// V must be orthonormal and U Σ Vᵀ must give the map back, to rounding ([`checked`]).
+/// Otherwise faer's is used. A map with fewer columns than rows is padded with zero columns
+/// so that U is square and its trailing columns span the left null space.
 #[derive(Debug, Clone)]
 pub struct Svd {
     /// p × p, columns in descending order of σ.
@@ -364,6 +366,36 @@ pub struct Rank {
 
 impl Svd {
     pub fn of(a: &DMatrix<f64>) -> Option<Svd> {
+        Svd::by_nalgebra(a).or_else(|| Svd::by_faer(a))
+    }
+
+    /// nalgebra's SVD, if it converges and passes [`checked`].
+    fn by_nalgebra(a: &DMatrix<f64>) -> Option<Svd> {
+        let (p, m) = a.shape();
+        let cols = m.max(p);
+        let padded = DMatrix::from_fn(p, cols, |r, c| if c < m { a[(r, c)] } else { 0.0 });
+        // nalgebra's own tolerance; an iteration cap (its default has none) so that a
+        // pathological map goes to faer instead of spinning.
+        let svd = nalgebra::linalg::SVD::try_new_unordered(
+            padded,
+            true,
+            true,
+            5.0 * f64::EPSILON,
+            NALGEBRA_MAX_ITER,
+        )?;
+        let (u, v_t, s) = (svd.u?, svd.v_t?, svd.singular_values);
+        let mut order: Vec<usize> = (0..p).collect();
+        order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
+        let svd = Svd {
+            u: DMatrix::from_fn(p, p, |r, j| u[(r, order[j])]),
+            s: order.iter().map(|&j| s[j]).collect(),
+            v: DMatrix::from_fn(cols, p, |r, j| v_t[(order[j], r)]),
+            m,
+        };
+        checked(&svd, a).then(|| svd.signed())
+    }
+
+    fn by_faer(a: &DMatrix<f64>) -> Option<Svd> {
         let (p, m) = a.shape();
         let cols = m.max(p);
         let mat = faer::Mat::<f64>::from_fn(p, cols, |r, c| if c < m { a[(r, c)] } else { 0.0 });
@@ -372,12 +404,35 @@ impl Svd {
         let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
         let mut order: Vec<usize> = (0..p).collect();
         order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
-        Some(Svd {
-            u: DMatrix::from_fn(p, p, |r, j| u[(r, order[j])]),
-            s: order.iter().map(|&j| s[j]).collect(),
-            v: DMatrix::from_fn(cols, p, |r, j| v[(r, order[j])]),
-            m,
-        })
+        Some(
+            Svd {
+                u: DMatrix::from_fn(p, p, |r, j| u[(r, order[j])]),
+                s: order.iter().map(|&j| s[j]).collect(),
+                v: DMatrix::from_fn(cols, p, |r, j| v[(r, order[j])]),
+                m,
+            }
+            .signed(),
+        )
+    }
+
+    /// Each singular pair (u_j, v_j) signed so that u_j's first entry of at least half its
+    /// largest magnitude is positive: a pair's sign is arbitrary, and without this the two
+    /// libraries (or two nearby maps) could print opposite unresisted wrenches.
+    fn signed(mut self) -> Svd {
+        for j in 0..self.u.ncols() {
+            let top = self.u.column(j).amax();
+            let lead = self
+                .u
+                .column(j)
+                .iter()
+                .copied()
+                .find(|x| x.abs() >= 0.5 * top);
+            if lead.is_some_and(|x| x < 0.0) {
+                self.u.column_mut(j).neg_mut();
+                self.v.column_mut(j).neg_mut();
+            }
+        }
+        self
     }
 
     /// Singular values σ_j > `tol` · σ_max.
@@ -489,6 +544,49 @@ impl Svd {
     }
 }
 
+/// Sweeps nalgebra's SVD may take before faer is asked instead (a 6 × 12 map takes a few).
+const NALGEBRA_MAX_ITER: usize = 1000;
+
+/// Whether `svd` is an SVD of `a` to rounding: UᵀU = I and VᵀV = I entry by entry, and
+/// |U Σ Vᵀ − A| ≤ |A|, both to [`SVD_CHECK`] (Frobenius norms, A padded as in [`Svd`]).
+/// Then each σ is within about that much of |A| of the exact one (Weyl), far inside the
+/// rank tolerance, whatever nalgebra did on the way.
+fn checked(svd: &Svd, a: &DMatrix<f64>) -> bool {
+    let (p, m) = a.shape();
+    let (u, v, s) = (&svd.u, &svd.v, &svd.s);
+    if !s.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        return false;
+    }
+    let orthonormal = |q: &DMatrix<f64>| {
+        let rows = q.nrows();
+        (0..p).all(|i| {
+            (i..p).all(|j| {
+                let d: f64 = (0..rows).map(|r| q[(r, i)] * q[(r, j)]).sum();
+                let e = if i == j { 1.0 } else { 0.0 };
+                (d - e).abs() <= SVD_CHECK
+            })
+        })
+    };
+    if !orthonormal(u) || !orthonormal(v) {
+        return false;
+    }
+    // Over the padded map: its zero columns too.
+    let mut err = 0.0;
+    let mut size = 0.0;
+    for c in 0..v.nrows() {
+        for r in 0..p {
+            let x: f64 = (0..p).map(|j| u[(r, j)] * s[j] * v[(c, j)]).sum();
+            let want = if c < m { a[(r, c)] } else { 0.0 };
+            err += (x - want).powi(2);
+            size += want.powi(2);
+        }
+    }
+    err.is_finite() && err.sqrt() <= SVD_CHECK * size.sqrt()
+}
+
+/// How far from exact a checked SVD may be, relative: a few hundred roundings.
+const SVD_CHECK: f64 = 1e-13;
+
 /// Rank and singular values of G_c (theory §3).
 pub fn rank(map: &GraspMap, settings: &Settings) -> Rank {
     let p = map.wrench_dim();
@@ -512,5 +610,88 @@ pub fn singular_values_l(map: &GraspMap) -> Vec<f64> {
     match Svd::of(&map.g_l) {
         Some(svd) => svd.s.into_iter().take(m.min(p)).collect(),
         None => vec![0.0; m.min(p)],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_chacha::rand_core::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A p × m matrix of rank at most `r`, entries of size `scale`.
+    fn random(rng: &mut ChaCha8Rng, p: usize, m: usize, r: usize, scale: f64) -> DMatrix<f64> {
+        let mut draw = |rows, cols| {
+            DMatrix::from_fn(rows, cols, |_, _| {
+                let x: f64 = StandardNormal.sample(&mut *rng);
+                x
+            })
+        };
+        let left = draw(p, r);
+        let right = draw(r, m);
+        left * right * scale
+    }
+
+    #[test]
+    fn nalgebras_checked_svd_agrees_with_faers() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1172);
+        let (mut cases, mut by_nalgebra) = (0, 0);
+        for p in [3, 6] {
+            for m in 1..=30 {
+                for r in 1..=p.min(m) {
+                    for scale in [1e-9, 1.0, 1e9] {
+                        let a = random(&mut rng, p, m, r, scale);
+                        let faer = Svd::by_faer(&a).expect("faer converges on finite input");
+                        cases += 1;
+                        let Some(ours) = Svd::by_nalgebra(&a) else {
+                            continue;
+                        };
+                        by_nalgebra += 1;
+                        let smax = faer.s[0];
+                        for (x, y) in ours.s.iter().zip(&faer.s) {
+                            assert!(
+                                (x - y).abs() <= 1e-12 * smax,
+                                "{p}×{m} rank {r}: σ {x} vs {y}"
+                            );
+                        }
+                        assert_eq!(ours.rank(1e-9), faer.rank(1e-9), "{p}×{m} rank {r}");
+                        assert_eq!(ours.rank(1e-9), r, "{p}×{m} rank {r}");
+                        // U's trailing columns span the left null space: orthogonal to A.
+                        for j in r..p {
+                            let u = ours.u.column(j);
+                            let leak = (u.transpose() * &a).amax();
+                            assert!(leak <= 1e-12 * smax, "{p}×{m} rank {r}: uᵀA = {leak}");
+                        }
+                    }
+                }
+            }
+        }
+        // The point of the nalgebra path: it is the one nearly always taken.
+        assert!(by_nalgebra * 10 >= cases * 9, "{by_nalgebra} of {cases}");
+    }
+
+    #[test]
+    fn an_svd_that_does_not_give_the_map_back_fails_its_check() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let a = random(&mut rng, 6, 12, 6, 1.0);
+        let good = Svd::by_faer(&a).unwrap();
+        assert!(checked(&good, &a));
+        // One singular value off by 1e-10 relative: U Σ Vᵀ is no longer A.
+        let mut wrong = good.clone();
+        wrong.s[2] *= 1.0 + 1e-10;
+        assert!(!checked(&wrong, &a));
+        // Two singular values swapped (the vectors not): the kind of error nalgebra#1172 is.
+        let mut swapped = good.clone();
+        swapped.s.swap(0, 5);
+        assert!(!checked(&swapped, &a));
+        // U not orthonormal, though U Σ Vᵀ is A: a column scaled, its σ scaled back.
+        let mut skewed = good.clone();
+        skewed.u.column_mut(1).scale_mut(2.0);
+        skewed.s[1] /= 2.0;
+        assert!(!checked(&skewed, &a));
+        let mut negative = good;
+        negative.s[5] = -negative.s[5];
+        assert!(!checked(&negative, &a));
     }
 }
