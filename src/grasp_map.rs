@@ -366,30 +366,36 @@ pub struct Rank {
 
 impl Svd {
     pub fn of(a: &DMatrix<f64>) -> Option<Svd> {
-        Svd::by_nalgebra(a).or_else(|| Svd::by_faer(a))
+        let small = a.ncols() <= NALGEBRA_MAX_COLUMNS;
+        small
+            .then(|| Svd::by_nalgebra(a))
+            .flatten()
+            .or_else(|| Svd::by_faer(a))
     }
 
-    /// nalgebra's SVD, if it converges and passes [`checked`].
+    /// nalgebra's SVD (of Gᵀ, which is faster than of G), if it converges and passes
+    /// [`checked`].
     fn by_nalgebra(a: &DMatrix<f64>) -> Option<Svd> {
         let (p, m) = a.shape();
         let cols = m.max(p);
-        let padded = DMatrix::from_fn(p, cols, |r, c| if c < m { a[(r, c)] } else { 0.0 });
+        let padded_t = DMatrix::from_fn(cols, p, |c, r| if c < m { a[(r, c)] } else { 0.0 });
         // nalgebra's own tolerance; an iteration cap (its default has none) so that a
         // pathological map goes to faer instead of spinning.
         let svd = nalgebra::linalg::SVD::try_new_unordered(
-            padded,
+            padded_t,
             true,
             true,
             5.0 * f64::EPSILON,
             NALGEBRA_MAX_ITER,
         )?;
-        let (u, v_t, s) = (svd.u?, svd.v_t?, svd.singular_values);
+        // Gᵀ = U' Σ V'ᵀ, so G = V' Σ U'ᵀ.
+        let (u_t, v_t, s) = (svd.u?, svd.v_t?, svd.singular_values);
         let mut order: Vec<usize> = (0..p).collect();
         order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
         let svd = Svd {
-            u: DMatrix::from_fn(p, p, |r, j| u[(r, order[j])]),
+            u: DMatrix::from_fn(p, p, |r, j| v_t[(order[j], r)]),
             s: order.iter().map(|&j| s[j]).collect(),
-            v: DMatrix::from_fn(cols, p, |r, j| v_t[(order[j], r)]),
+            v: DMatrix::from_fn(cols, p, |r, j| u_t[(r, order[j])]),
             m,
         };
         checked(&svd, a).then(|| svd.signed())
@@ -546,6 +552,10 @@ impl Svd {
 
 /// Sweeps nalgebra's SVD may take before faer is asked instead (a 6 × 12 map takes a few).
 const NALGEBRA_MAX_ITER: usize = 1000;
+
+/// The widest map nalgebra's SVD is tried on: beyond about 16 contacts faer's is as fast
+/// (and the check costs as much again).
+const NALGEBRA_MAX_COLUMNS: usize = 48;
 
 /// Whether `svd` is an SVD of `a` to rounding: UᵀU = I and VᵀV = I entry by entry, and
 /// |U Σ Vᵀ − A| ≤ |A|, both to [`SVD_CHECK`] (Frobenius norms, A padded as in [`Svd`]).
