@@ -659,32 +659,40 @@ fn jordan_solve(cones: &[Cone], lambda: &[f64], r: &[f64], out: &mut [f64]) {
     }
 }
 
-/// The largest α ≤ `cap` with u + α du in every cone.
-fn max_step(cones: &[Cone], u: &[f64], du: &[f64], cap: f64) -> f64 {
+/// The largest α ≤ `cap` with both u + α du and u + α dv in every cone (one pass: the
+/// two directions share u).
+fn max_step(cones: &[Cone], u: &[f64], [du, dv]: [&[f64]; 2], cap: f64) -> f64 {
     let mut alpha = cap;
     for cone in cones {
         if !cone.soc {
-            let (u, du) = (u[cone.start], du[cone.start]);
-            if du < 0.0 {
-                alpha = alpha.min(-u / du);
+            let u = u[cone.start];
+            for d in [du[cone.start], dv[cone.start]] {
+                if d < 0.0 {
+                    alpha = alpha.min(-u / d);
+                }
             }
             continue;
         }
-        alpha = with_rows!(cone, |r| { soc_step(&u[r.clone()], &du[r], alpha) });
+        alpha = with_rows!(cone, |r| {
+            let u = &u[r.clone()];
+            let qc = soc_det(u).max(0.0);
+            let alpha = soc_step(u, qc, &du[r.clone()], alpha);
+            soc_step(u, qc, &dv[r], alpha)
+        });
     }
     alpha
 }
 
-/// The least of `alpha` and the largest step α with u + α du in the second-order cone.
+/// The least of `alpha` and the largest step α with u + α du in the second-order cone
+/// (`qc`: u's determinant, at least 0).
 #[inline(always)]
-fn soc_step(u: &[f64], du: &[f64], mut alpha: f64) -> f64 {
+fn soc_step(u: &[f64], qc: f64, du: &[f64], mut alpha: f64) -> f64 {
     // (u₀ + α du₀)² − ‖u₁ + α du₁‖² ≥ 0 and u₀ + α du₀ ≥ 0.
     if du[0] < 0.0 {
         alpha = alpha.min(-u[0] / du[0]);
     }
     let qa = soc_det(du);
     let qb = 2.0 * (u[0] * du[0] - dot(&u[1..], &du[1..]));
-    let qc = soc_det(u).max(0.0);
     let disc = qb * qb - 4.0 * qa * qc;
     if disc < 0.0 {
         return alpha; // qa > 0: the quadratic never vanishes
@@ -1500,14 +1508,22 @@ impl<'a> Factor<'a> {
     fn update(&mut self, p: &'a Problem, scaling: &Scaling) -> bool {
         let n_eq = p.n_eq();
         let mut t = p.t_const;
+        // Sized once and written in place: a group's kind does not change between scalings,
+        // and pushing every entry anew (a tight one's 232 bytes, W²'s 160) was a fifth of
+        // the update.
+        if self.groups.len() != p.data.len() {
+            self.groups.clear();
+            self.groups.resize_with(p.data.len(), || GroupFactor::Tight);
+            self.w2.clear();
+            self.w2.resize(p.data.len(), (M4::zeros(), V4::zeros()));
+            self.tight.clear();
+            self.tight.resize(p.data.len(), TightScaling::None);
+        }
         let groups = &mut self.groups;
         let w2s = &mut self.w2;
         let tights = &mut self.tight;
-        groups.clear();
-        w2s.clear();
-        tights.clear();
         let mut gram = [[0.0; MAX_EQ]; MAX_EQ];
-        for data in &p.data {
+        for (g, data) in p.data.iter().enumerate() {
             let nv = data.nv;
             if let Some(Tight::Three(three)) = &data.tight {
                 let mut w2 = [[0.0; 3]; 3];
@@ -1523,29 +1539,27 @@ impl<'a> Factor<'a> {
                         gram[e][f] += dot3(&three.p[e], &wp[f]);
                     }
                 }
-                w2s.push((M4::zeros(), V4::zeros()));
-                tights.push(TightScaling::Three(w2));
-                groups.push(GroupFactor::Tight);
+                tights[g] = TightScaling::Three(w2);
                 continue;
             }
             if let (Some(tight), Some(sp)) = (&data.tight, &data.split) {
                 let (w2, omega) = split_w2(&p.cones, scaling, data, sp);
-                let g = &mut gram;
+                let gr = &mut gram;
                 let shared = match tight {
-                    Tight::One3(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
-                        tights.push(TightScaling::One3(w));
+                    Tight::One3(f) => f.share(&w2, &omega, gr, n_eq).map(|(w, s)| {
+                        tights[g] = TightScaling::One3(w);
                         s
                     }),
-                    Tight::One4(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
-                        tights.push(TightScaling::One4(w));
+                    Tight::One4(f) => f.share(&w2, &omega, gr, n_eq).map(|(w, s)| {
+                        tights[g] = TightScaling::One4(w);
                         s
                     }),
-                    Tight::Two3(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
-                        tights.push(TightScaling::Two3(w));
+                    Tight::Two3(f) => f.share(&w2, &omega, gr, n_eq).map(|(w, s)| {
+                        tights[g] = TightScaling::Two3(w);
                         s
                     }),
-                    Tight::Two4(f) => f.share(&w2, &omega, g, n_eq).map(|(w, s)| {
-                        tights.push(TightScaling::Two4(w));
+                    Tight::Two4(f) => f.share(&w2, &omega, gr, n_eq).map(|(w, s)| {
+                        tights[g] = TightScaling::Two4(w);
                         s
                     }),
                     Tight::Three(_) => unreachable!("a square group has no split"),
@@ -1558,24 +1572,21 @@ impl<'a> Factor<'a> {
                     t[(n_eq, e)] -= af[e];
                 }
                 t[(n_eq, n_eq)] -= ff;
-                w2s.push((M4::zeros(), V4::zeros()));
-                groups.push(GroupFactor::Tight);
                 continue;
             }
-            tights.push(TightScaling::None);
             let (w2, omega) = match (&data.inverse, &data.split) {
                 (Some(_), _) => (square_group_w2(&p.cones, scaling, data), V4::zeros()),
                 (None, Some(sp)) => split_w2(&p.cones, scaling, data, sp),
                 // Neither square nor split: Problem::new refuses such groups.
                 (None, None) => return false,
             };
-            w2s.push((w2, omega));
+            w2s[g] = (w2, omega);
             if let Some(inverse) = &data.inverse {
                 // −P_gᵀ W² P_g.
                 // (Three-entry groups take the unpadded path above.)
                 let wp = w2 * data.p;
                 subtract_gram(&mut t, &data.p, &wp, n_eq, nv);
-                groups.push(GroupFactor::Square(inverse));
+                groups[g] = GroupFactor::Square(inverse);
                 continue;
             }
             if let Some(sp) = &data.split {
@@ -1609,14 +1620,14 @@ impl<'a> Factor<'a> {
                 }
                 let (fx, fz) = solve(&V4::zeros(), &data.g_shared);
                 subtract_responses(&mut t, data, n_eq, &ex, &ez, &fx, &fz);
-                groups.push(GroupFactor::Extra(Box::new(ExtraFactor {
+                groups[g] = GroupFactor::Extra(Box::new(ExtraFactor {
                     split: sp,
                     schur,
                     ex,
                     ez,
                     fx,
                     fz,
-                })));
+                }));
                 continue;
             }
             // Neither square nor split: Problem::new refuses such groups.
@@ -1958,7 +1969,7 @@ struct Work {
 /// How many vectors of each length one solve uses.
 const N_VECTORS: usize = 3;
 const EQ_VECTORS: usize = 3;
-const M_VECTORS: usize = 18;
+const M_VECTORS: usize = 17;
 
 impl Work {
     /// Size everything for `p`, zeroed.
@@ -2021,7 +2032,7 @@ fn solve_in(
         affine,
         vectors,
     } = work;
-    let [zeros_n, rx, bx, zeros_eq, ry, by, zeros_m, wdz, e, rz, gx, bz, lambda, sds_a, ds_a, ll, cross, rc, dc, ds, sds, next_s, next_z, wdz_a] =
+    let [zeros_n, rx, bx, zeros_eq, ry, by, zeros_m, wdz, e, rz, gx, bz, lambda, sds_a, ll, cross, rc, dc, ds, sds, next_s, next_z, wdz_a] =
         &mut vectors[..]
     else {
         unreachable!(
@@ -2129,7 +2140,10 @@ fn solve_in(
             return Ok(finish(x, &y, &z, it));
         }
         let merit = pres.max(dres).max(rel_gap);
+        // (Only an iterate within clarabel's tolerance is ever returned in place of a
+        // converged one, so none other is kept.)
         match &mut best {
+            _ if merit > settings.tolerance => {}
             Some(b) if merit >= b.merit => {}
             Some(b) => {
                 b.merit = merit;
@@ -2181,12 +2195,12 @@ fn solve_in(
         for (o, (l, w)) in sds_a.iter_mut().zip(lambda.iter().zip(wdz_a.iter())) {
             *o = -l - w;
         }
-        ds_a.copy_from_slice(sds_a);
-        scaling.apply(cones, ds_a, false);
-        let alpha_a = max_step(cones, lambda, sds_a, 1.0).min(max_step(cones, lambda, wdz_a, 1.0));
-        let affine_gap: f64 = (s.iter().zip(ds_a.iter()))
-            .zip(z.iter().zip(&affine.dz))
-            .map(|((s, ds), (z, dz))| (s + alpha_a * ds) * (z + alpha_a * dz))
+        let alpha_a = max_step(cones, lambda, [sds_a, wdz_a], 1.0);
+        // (s + α ds)ᵀ(z + α dz) in scaled coordinates: s = W λ, z = W⁻¹ λ, and W is
+        // symmetric, so it is (λ + α W⁻¹ds)ᵀ(λ + α W dz).
+        let affine_gap: f64 = (lambda.iter().zip(sds_a.iter()))
+            .zip(wdz_a.iter())
+            .map(|((l, ds), dz)| (l + alpha_a * ds) * (l + alpha_a * dz))
             .sum();
         let sigma = (affine_gap / gap).clamp(0.0, 1.0).powi(3);
 
@@ -2215,9 +2229,7 @@ fn solve_in(
         }
         ds.copy_from_slice(sds);
         scaling.apply(cones, ds, false);
-        let mut alpha = (0.99 * max_step(cones, lambda, sds, f64::INFINITY))
-            .min(0.99 * max_step(cones, lambda, wdz, f64::INFINITY))
-            .min(1.0);
+        let mut alpha = (0.99 * max_step(cones, lambda, [sds, wdz], f64::INFINITY)).min(1.0);
         // Rounding can still put a point on the boundary: step back until both are inside.
         loop {
             if alpha.is_nan() || alpha <= 1e-12 {
@@ -2331,10 +2343,14 @@ mod tests {
         let cones = soc(3);
         let u = [1.0, 0.0, 0.0];
         let du = [0.0, 1.0, 0.0];
-        // (1, α, 0) leaves the cone at α = 1.
-        assert!((max_step(&cones, &u, &du, 10.0) - 1.0).abs() < 1e-15);
-        let du = [1.0, 0.5, 0.0];
-        assert_eq!(max_step(&cones, &u, &du, 10.0), 10.0);
+        let inside = [1.0, 0.5, 0.0];
+        // (1, α, 0) leaves the cone at α = 1, whichever of the two directions it is.
+        assert!((max_step(&cones, &u, [&du, &inside], 10.0) - 1.0).abs() < 1e-15);
+        assert!((max_step(&cones, &u, [&inside, &du], 10.0) - 1.0).abs() < 1e-15);
+        assert_eq!(max_step(&cones, &u, [&inside, &inside], 10.0), 10.0);
+        // (1 − α, 0, α) leaves at α = 1/2, before (1, α, 0) does.
+        let steeper = [-1.0, 0.0, 1.0];
+        assert!((max_step(&cones, &u, [&du, &steeper], 10.0) - 0.5).abs() < 1e-15);
     }
 
     /// A solve in a thread's kept vectors gives the same bits as one in fresh vectors, after
