@@ -666,6 +666,18 @@ mod tests {
                             );
                         }
                         assert_eq!(ours.rank(1e-9), faer.rank(1e-9), "{p}×{m} rank {r}");
+                        // Signed alike: a singular vector of a well-separated σ is the same
+                        // vector from either library, not its negative.
+                        for j in 0..r {
+                            let gap = (0..p)
+                                .filter(|&i| i != j)
+                                .map(|i| (faer.s[i] - faer.s[j]).abs())
+                                .fold(f64::INFINITY, f64::min);
+                            if gap > 1e-3 * smax {
+                                let d = (ours.u.column(j) - faer.u.column(j)).amax();
+                                assert!(d <= 1e-8, "{p}×{m} rank {r}: u_{j} differs by {d}");
+                            }
+                        }
                         assert_eq!(ours.rank(1e-9), r, "{p}×{m} rank {r}");
                         // U's trailing columns span the left null space: orthogonal to A.
                         for j in r..p {
