@@ -134,7 +134,7 @@ fn loads(c: &mut Criterion) {
         };
         let limits = vec![None; k];
         // A force-closure grasp, no limits: as `grasp analyze` does it (the dedicated solver
-        // first from 32 contacts), and clarabel alone.
+        // first, at any size), and clarabel alone.
         for (name, feasible) in [("least_grip", true), ("least_grip_clarabel", false)] {
             g.bench_function(BenchmarkId::new(name, k), |b| {
                 b.iter(|| {
