@@ -337,8 +337,9 @@ pub fn centroid_and_spread(positions: &[Vector3<f64>]) -> (Vector3<f64>, f64, bo
     }
 }
 
-/// The SVD of G_c (theory §3). nalgebra's is tried first (half faer's time on the usual
-/// 6 × 12 map) and kept only if it checks: nalgebra's SVD can return wrong singular values
+/// The SVD of G_c (theory §3). nalgebra's is tried first on maps of up to
+/// [`NALGEBRA_MAX_COLUMNS`] columns (0.6 of faer's time on the usual 6 × 12 map) and kept
+/// only if it checks: nalgebra's SVD can return wrong singular values
 /// when vectors are requested (dimforge/nalgebra#1172), which would corrupt ranks, so U and
 /// V must be orthonormal and U Σ Vᵀ must give the map back, to rounding ([`checked`]).
 /// Otherwise faer's is used. A map with fewer columns than rows is padded with zero columns
