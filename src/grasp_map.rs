@@ -372,6 +372,25 @@ impl Svd {
             .then(|| Svd::by_nalgebra(a))
             .flatten()
             .or_else(|| Svd::by_faer(a))
+            .map(Svd::signed)
+    }
+
+    /// An SVD from a library's factors, `u(r, j)`, `σ(j)` and `v(r, j)` for j < p, with its
+    /// singular values put in descending order.
+    fn descending(
+        (p, cols, m): (usize, usize, usize),
+        u: impl Fn(usize, usize) -> f64,
+        s: impl Fn(usize) -> f64,
+        v: impl Fn(usize, usize) -> f64,
+    ) -> Svd {
+        let mut order: Vec<usize> = (0..p).collect();
+        order.sort_by(|&i, &j| s(j).total_cmp(&s(i)));
+        Svd {
+            u: DMatrix::from_fn(p, p, |r, j| u(r, order[j])),
+            s: order.iter().map(|&j| s(j)).collect(),
+            v: DMatrix::from_fn(cols, p, |r, j| v(r, order[j])),
+            m,
+        }
     }
 
     /// nalgebra's SVD (of Gᵀ, which is faster than of G), if it converges and passes
@@ -391,15 +410,13 @@ impl Svd {
         )?;
         // Gᵀ = U' Σ V'ᵀ, so G = V' Σ U'ᵀ.
         let (u_t, v_t, s) = (svd.u?, svd.v_t?, svd.singular_values);
-        let mut order: Vec<usize> = (0..p).collect();
-        order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
-        let svd = Svd {
-            u: DMatrix::from_fn(p, p, |r, j| v_t[(order[j], r)]),
-            s: order.iter().map(|&j| s[j]).collect(),
-            v: DMatrix::from_fn(cols, p, |r, j| u_t[(r, order[j])]),
-            m,
-        };
-        checked(&svd, a).then(|| svd.signed())
+        let svd = Svd::descending(
+            (p, cols, m),
+            |r, j| v_t[(j, r)],
+            |j| s[j],
+            |r, j| u_t[(r, j)],
+        );
+        checked(&svd, a).then_some(svd)
     }
 
     fn by_faer(a: &DMatrix<f64>) -> Option<Svd> {
@@ -409,17 +426,12 @@ impl Svd {
         // faer reports non-convergence only for non-finite input, which validation excludes.
         let svd = mat.thin_svd().ok()?;
         let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
-        let mut order: Vec<usize> = (0..p).collect();
-        order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
-        Some(
-            Svd {
-                u: DMatrix::from_fn(p, p, |r, j| u[(r, order[j])]),
-                s: order.iter().map(|&j| s[j]).collect(),
-                v: DMatrix::from_fn(cols, p, |r, j| v[(r, order[j])]),
-                m,
-            }
-            .signed(),
-        )
+        Some(Svd::descending(
+            (p, cols, m),
+            |r, j| u[(r, j)],
+            |j| s[j],
+            |r, j| v[(r, j)],
+        ))
     }
 
     /// Each singular pair (u_j, v_j) signed so that u_j's first entry of at least half its
@@ -653,9 +665,12 @@ mod tests {
                 for r in 1..=p.min(m) {
                     for scale in [1e-9, 1.0, 1e9] {
                         let a = random(&mut rng, p, m, r, scale);
-                        let faer = Svd::by_faer(&a).expect("faer converges on finite input");
+                        // Each signed, as `Svd::of` gives them.
+                        let faer = Svd::by_faer(&a)
+                            .map(Svd::signed)
+                            .expect("faer converges on finite input");
                         cases += 1;
-                        let Some(ours) = Svd::by_nalgebra(&a) else {
+                        let Some(ours) = Svd::by_nalgebra(&a).map(Svd::signed) else {
                             continue;
                         };
                         by_nalgebra += 1;
