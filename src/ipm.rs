@@ -27,6 +27,14 @@ const MAX_ITER: u32 = 80;
 /// Refinement steps of each Newton solve (each only while it halves the residual).
 const REFINE: usize = 1;
 
+/// The step's usual fraction of the way to the cones' boundary.
+const FRACTION: f64 = 0.99;
+
+/// A longer step is tried once the predictor reaches this fraction of the way to the
+/// optimum, and kept if every cone's det λ is at least `NEIGHBOURHOOD` μ after it.
+const NEAR_OPTIMUM: f64 = 0.99;
+const NEIGHBOURHOOD: f64 = 0.1;
+
 /// `$body` with `$r` the cone's rows, written out twice: once with the usual three rows a
 /// constant, so that the per-entry loops of the kernels it inlines (`#[inline(always)]`)
 /// unroll, and once for any other dimension.
@@ -1919,6 +1927,23 @@ fn shift_shared(p: &Problem, x: &mut [f64], s: &mut [f64]) -> bool {
     false
 }
 
+/// Whether (s, z) is in the neighbourhood where every cone's det λ = √(det s det z) (its
+/// share of sᵀz for a non-negative row) is at least `NEIGHBOURHOOD` μ: the centred point has
+/// det λ = μ in every cone, and a cone far below it stalls the next predictor.
+fn centred(cones: &[Cone], s: &[f64], z: &[f64], degree: f64) -> bool {
+    let mu = dot(s, z) / degree;
+    cones.iter().all(|cone| {
+        let r = cone.start..cone.start + cone.dim;
+        let (s, z) = (&s[r.clone()], &z[r]);
+        let det = if cone.soc {
+            (soc_det(s) * soc_det(z)).sqrt()
+        } else {
+            s[0] * z[0]
+        };
+        det >= NEIGHBOURHOOD * mu
+    })
+}
+
 /// Whether u is strictly inside every cone (as the scaling needs it).
 fn interior(cones: &[Cone], u: &[f64]) -> bool {
     cones.iter().all(|cone| {
@@ -2231,7 +2256,19 @@ fn solve_in(
         }
         ds.copy_from_slice(sds);
         scaling.apply(cones, ds, false);
-        let mut alpha = (0.99 * max_step(cones, lambda, [sds, wdz], f64::INFINITY)).min(1.0);
+        let to_boundary = max_step(cones, lambda, [sds, wdz], f64::INFINITY);
+        // Near the optimum the predictor goes (almost) all the way, and so does the step to
+        // the boundary: a fixed fraction of it would cut the gap only a hundredfold an
+        // iteration. There the fraction is 1 − (relative gap), if the point it gives stays
+        // centred (soft fingers: 7 iterations → 4–5; README, "Speed"). Only from a feasible
+        // point: an infeasible one would reach the tolerance in fewer steps, with its
+        // residual just under it rather than far below.
+        let mut fraction = if alpha_a > NEAR_OPTIMUM && pres <= tol {
+            (1.0 - rel_gap).max(FRACTION)
+        } else {
+            FRACTION
+        };
+        let mut alpha = (fraction * to_boundary).min(1.0);
         // Rounding can still put a point on the boundary: step back until both are inside.
         loop {
             if alpha.is_nan() || alpha <= 1e-12 {
@@ -2243,10 +2280,14 @@ fn solve_in(
             for (o, (v, d)) in next_z.iter_mut().zip(z.iter().zip(&step.dz)) {
                 *o = v + alpha * d;
             }
-            if interior(cones, next_s) && interior(cones, next_z) {
+            if !(interior(cones, next_s) && interior(cones, next_z)) {
+                alpha *= 0.8;
+            } else if fraction > FRACTION && !centred(cones, next_s, next_z, degree) {
+                fraction = FRACTION;
+                alpha = (fraction * to_boundary).min(1.0);
+            } else {
                 break;
             }
-            alpha *= 0.8;
         }
         std::mem::swap(&mut s, next_s);
         std::mem::swap(&mut z, next_z);
@@ -2383,6 +2424,64 @@ mod tests {
 
     /// The toy margin of socp's tests: minimise −s subject to x + y = 1, x ≥ s, y ≥ s,
     /// |x − y| ≤ x + y; s* = 1/2.
+    #[test]
+    fn the_neighbourhood_takes_the_centre_and_refuses_a_cone_near_its_boundary() {
+        let cones = vec![
+            Cone {
+                start: 0,
+                dim: 3,
+                soc: true,
+            },
+            Cone {
+                start: 3,
+                dim: 1,
+                soc: false,
+            },
+        ];
+        let centre = [1.0, 0.0, 0.0, 1.0];
+        assert!(centred(&cones, &centre, &centre, 2.0));
+        // det λ = √(0.002 · 1) ≈ 0.045 against μ ≈ 1.
+        let edge = [1.0, 0.999, 0.0, 1.0];
+        assert!(!centred(&cones, &edge, &centre, 2.0));
+        assert!(!centred(&cones, &centre, &edge, 2.0));
+        // A non-negative row with 0.01 of its share: 0.01 against μ ≈ 0.5.
+        let low = [1.0, 0.0, 0.0, 0.01];
+        assert!(!centred(&cones, &low, &centre, 2.0));
+        // Off centre but inside the neighbourhood: det λ = √0.75 ≈ 0.87, μ = 1.
+        let near = [1.0, 0.5, 0.0, 1.0];
+        assert!(centred(&cones, &near, &centre, 2.0));
+    }
+
+    /// Near the optimum the steps go nearly all the way to the boundary: four soft fingers
+    /// took 7 iterations at a fixed 0.99 of it, and take 5 now, to clarabel's margin.
+    #[test]
+    fn a_soft_finger_margin_ends_in_long_steps() {
+        let text = "[defaults]\ntype = \"soft-finger\"\ngamma = 0.1\nmu = 0.5\n\
+            [[contact]]\nposition = [0.6614378277661477, 0.0, 0.75]\n\
+            normal = [-0.6614378277661477, 0.1, -0.75]\n\
+            [[contact]]\nposition = [-0.713954346202245, 0.6540406650499073, 0.25]\n\
+            normal = [0.7815033756283973, -0.7277775528577393, -0.25]\n\
+            [[contact]]\nposition = [0.08464959396472493, -0.9645384628108966, -0.25]\n\
+            normal = [-0.1842666980512077, 0.9732810352825926, 0.25]\n\
+            [[contact]]\nposition = [0.402444478534368, 0.5249175570479622, -0.75]\n\
+            normal = [-0.3230844034051984, -0.4640736709500759, 0.75]\n";
+        let settings = crate::Settings::default();
+        let grasp = crate::input::parse_grasp(text, &settings).unwrap();
+        let map = crate::grasp_map::GraspMap::new(&grasp).unwrap();
+        let r = crate::grasp_map::rank(&map, &settings);
+        let (p, _) = crate::closure::margin_program(&map, &r, 1.0, crate::program::DEDICATED);
+        let ours = solve(&p, &settings.solver).unwrap();
+        assert!(ours.iterations <= 5, "{} iterations", ours.iterations);
+        let m = map.columns();
+        let theirs = p.solve(&settings.solver).unwrap();
+        assert!(
+            (ours.x[m] - theirs.x[m]).abs() <= 1e-9 * theirs.x[m].abs(),
+            "{} {}",
+            ours.x[m],
+            theirs.x[m]
+        );
+    }
+
     #[test]
     fn a_toy_margin_is_solved() {
         let mut p = Program::new(3);
