@@ -1909,8 +1909,25 @@ fn shift_shared(p: &Problem, x: &mut [f64], s: &mut [f64]) -> bool {
     if deep(s) {
         return true;
     }
+    // Along a direction whose opposite is strictly inside every cone each depth falls
+    // (d/dt (u₀ − ‖u₁‖) ≤ v₀ + ‖v₁‖ < 0), so that side cannot succeed: skipped, not
+    // doubled 64 times (the margin program's case, a twentieth of its solve).
+    let falls = |sign: f64| {
+        p.cones.iter().all(|cone| {
+            let v = &v[cone.start..cone.start + cone.dim];
+            let ahead = sign * v[0];
+            if cone.soc {
+                ahead + norm2(&v[1..]) < 0.0
+            } else {
+                ahead < 0.0
+            }
+        })
+    };
     let mut trial = s.to_vec();
     for dir in [1.0, -1.0] {
+        if falls(dir) {
+            continue;
+        }
         let mut t = 1.0;
         for _ in 0..64 {
             for r in 0..s.len() {
