@@ -2322,6 +2322,22 @@ fn solve_in(
 mod tests {
     use super::*;
 
+    /// A three-row second-order cone, then a non-negative row.
+    fn soc_and_row() -> Vec<Cone> {
+        vec![
+            Cone {
+                start: 0,
+                dim: 3,
+                soc: true,
+            },
+            Cone {
+                start: 3,
+                dim: 1,
+                soc: false,
+            },
+        ]
+    }
+
     fn soc(dim: usize) -> Vec<Cone> {
         vec![Cone {
             start: 0,
@@ -2352,18 +2368,7 @@ mod tests {
 
     #[test]
     fn w2_in_closed_form_is_w_applied_twice() {
-        let cones = vec![
-            Cone {
-                start: 0,
-                dim: 3,
-                soc: true,
-            },
-            Cone {
-                start: 3,
-                dim: 1,
-                soc: false,
-            },
-        ];
+        let cones = soc_and_row();
         let s = [2.0, 0.5, -1.2, 0.3];
         let z = [1.5, -0.9, 0.3, 4.0];
         let mut w = Scaling::default();
@@ -2439,22 +2444,9 @@ mod tests {
         assert!((kept.x[3] - 1.0 / 6.0).abs() < 1e-9, "{:?}", kept.x);
     }
 
-    /// The toy margin of socp's tests: minimise −s subject to x + y = 1, x ≥ s, y ≥ s,
-    /// |x − y| ≤ x + y; s* = 1/2.
     #[test]
     fn the_neighbourhood_takes_the_centre_and_refuses_a_cone_near_its_boundary() {
-        let cones = vec![
-            Cone {
-                start: 0,
-                dim: 3,
-                soc: true,
-            },
-            Cone {
-                start: 3,
-                dim: 1,
-                soc: false,
-            },
-        ];
+        let cones = soc_and_row();
         let centre = [1.0, 0.0, 0.0, 1.0];
         assert!(centred(&cones, &centre, &centre, 2.0));
         // det λ = √(0.002 · 1) ≈ 0.045 against μ ≈ 1.
@@ -2499,6 +2491,8 @@ mod tests {
         );
     }
 
+    /// The toy margin of socp's tests: minimise −s subject to x + y = 1, x ≥ s, y ≥ s,
+    /// |x − y| ≤ x + y; s* = 1/2.
     #[test]
     fn a_toy_margin_is_solved() {
         let mut p = Program::new(3);
