@@ -2297,11 +2297,13 @@ fn solve_in(
             for (o, (v, d)) in next_z.iter_mut().zip(z.iter().zip(&step.dz)) {
                 *o = v + alpha * d;
             }
-            if !(interior(cones, next_s) && interior(cones, next_z)) {
-                alpha *= 0.8;
-            } else if fraction > FRACTION && !centred(cones, next_s, next_z, degree) {
+            let inside = interior(cones, next_s) && interior(cones, next_z);
+            if fraction > FRACTION && !(inside && centred(cones, next_s, next_z, degree)) {
+                // A long step that leaves the cones or the neighbourhood: the usual one.
                 fraction = FRACTION;
                 alpha = (fraction * to_boundary).min(1.0);
+            } else if !inside {
+                alpha *= 0.8;
             } else {
                 break;
             }
