@@ -172,7 +172,7 @@ pub fn least_grip(
     // runs until its iterates diverge (6–24 iterations in tests/it/solver.rs, clarabel then
     // decides in about 8). So it goes first only where the program is known to be feasible
     // (a force-closure grasp, no limits); there it takes ~12 iterations to clarabel's ~10
-    // and is still 1.2–2.1× faster from 4 contacts up (README, "Speed"). Elsewhere
+    // and is still 1.2–2.0× faster from 4 contacts up (README, "Speed"). Elsewhere
     // clarabel alone.
     let stages = crate::program::stages_for(&settings.solver)
         .filter(|(_, a)| feasible || *a != Attempt::Dedicated);
