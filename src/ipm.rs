@@ -31,7 +31,8 @@ const REFINE: usize = 1;
 const FRACTION: f64 = 0.99;
 
 /// A longer step is tried once the predictor reaches this fraction of the way to the
-/// optimum, and kept if every cone's det λ is at least `NEIGHBOURHOOD` μ after it.
+/// optimum, and kept if the point it gives is inside the cones with every cone's det λ at
+/// least `NEIGHBOURHOOD` μ.
 const NEAR_OPTIMUM: f64 = 0.99;
 const NEIGHBOURHOOD: f64 = 0.1;
 
@@ -2276,8 +2277,8 @@ fn solve_in(
         let to_boundary = max_step(cones, lambda, [sds, wdz], f64::INFINITY);
         // Near the optimum the predictor goes (almost) all the way, and so does the step to
         // the boundary: a fixed fraction of it would cut the gap only a hundredfold an
-        // iteration. There the fraction is 1 − (relative gap), if the point it gives stays
-        // centred (soft fingers: 7 iterations → 4–5; README, "Speed"). Only from a feasible
+        // iteration. There the fraction is 1 − (relative gap), if the point it gives is
+        // inside the cones and centred (soft fingers: 7 iterations → 4–5; README, "Speed"). Only from a feasible
         // point: an infeasible one would reach the tolerance in fewer steps, with its
         // residual just under it rather than far below.
         let mut fraction = if alpha_a > NEAR_OPTIMUM && pres <= tol {
