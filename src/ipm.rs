@@ -98,6 +98,10 @@ struct Problem {
     groups: Vec<[usize; BLOCK]>,
     /// Each group's block data.
     data: Vec<GroupData>,
+    /// The padded blocks of the groups the tight path does not take, and every split
+    /// group's split, apart from `data` (see [`GroupData`]).
+    general: Vec<General>,
+    splits: Vec<Split>,
     /// The reduced system's constant part: the shared variable's equality column, and the
     /// square blocks' terms in it (A_g q_g), padded with the identity.
     t_const: nalgebra::SMatrix<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>,
@@ -257,7 +261,19 @@ impl Problem {
         if eq_rows.len() > MAX_EQ {
             return None;
         }
+        // The reduced system's constant part; each square group's term in it is taken
+        // below, in group order.
+        let mut t_const = nalgebra::SMatrix::<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>::zeros();
+        for e in 0..n_eq {
+            t_const[(e, n_eq)] = a[e * n + shared];
+            t_const[(n_eq, e)] = a[e * n + shared];
+        }
+        for i in n_eq + 1..=MAX_EQ {
+            t_const[(i, i)] = 1.0;
+        }
         let mut data = Vec::with_capacity(groups.len());
+        let mut general = Vec::new();
+        let mut splits = Vec::new();
         for (cs, vars) in group_cones.iter().zip(&groups) {
             let nv = vars.iter().take_while(|&&j| j != NONE).count();
             let n_rows: usize = cs.iter().map(|&c| my_cones[c].dim).sum();
@@ -334,35 +350,36 @@ impl Problem {
                 (None, Some(sp)) => few(sp),
                 _ => None,
             };
+            if inverse.is_some() {
+                // dσ's response: dz = 0, dx = −q_g dσ... enters A dx; and gᵀdz = q_gᵀA_gᵀ dy
+                // (q_g = G_g⁻¹ g_shared).
+                let aq = am.tr_mul(&q);
+                for e in 0..n_eq {
+                    t_const[(e, n_eq)] -= aq[e];
+                    t_const[(n_eq, e)] -= aq[e];
+                }
+            }
+            let general = tight.is_none().then(|| {
+                general.push(General {
+                    g_shared,
+                    a: am,
+                    inverse,
+                    p: pm,
+                });
+                general.len() - 1
+            });
+            let split = split.map(|sp| {
+                splits.push(sp);
+                splits.len() - 1
+            });
             data.push(GroupData {
                 nv,
                 rows: row_list,
                 cones: cone_list,
-                g_shared,
-                a: am,
-                inverse,
-                p: pm,
-                q,
                 split,
+                general,
                 tight,
             });
-        }
-        let n_eq = eq_rows.len();
-        let mut t_const = nalgebra::SMatrix::<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>::zeros();
-        for e in 0..n_eq {
-            t_const[(e, n_eq)] = a[e * n + shared];
-            t_const[(n_eq, e)] = a[e * n + shared];
-        }
-        for i in n_eq + 1..=MAX_EQ {
-            t_const[(i, i)] = 1.0;
-        }
-        for d in data.iter().filter(|d| d.inverse.is_some()) {
-            // dσ's response: dz = 0, dx = −q_g dσ... enters A dx; and gᵀdz = q_gᵀA_gᵀ dy.
-            let aq = d.a.tr_mul(&d.q);
-            for e in 0..n_eq {
-                t_const[(e, n_eq)] -= aq[e];
-                t_const[(n_eq, e)] -= aq[e];
-            }
         }
         let h = cone_rows.iter().map(|&r| b[r]).collect();
         let b_eq = eq_rows.iter().map(|&r| b[r]).collect();
@@ -378,6 +395,8 @@ impl Problem {
             cones: my_cones,
             groups,
             data,
+            general,
+            splits,
             t_const,
         })
     }
@@ -744,29 +763,40 @@ impl Small {
     }
 }
 
-/// What a group's block needs that does not change between iterations.
+/// What a group's block needs that does not change between iterations. The padded
+/// blocks ([`General`]) and the split ([`Split`]) live in the problem's own vectors, by
+/// index: most groups are [`Tight`] and need neither, and inline they doubled every
+/// group's entry (1.9 KB, 1,900 pages touched at 1,024 contacts where 950 do).
 #[derive(Debug, Clone)]
 struct GroupData {
     nv: usize,
     /// Its cone rows (in cone order) and its cones.
     rows: Small,
     cones: Small,
+    /// Where G_g is not square, where possible: a square part (rows that make G_g square,
+    /// second-order cones first) and extra non-negative rows (a soft finger's second
+    /// torsion row, a load's peak and limit rows), solved through a k × k Schur complement
+    /// (index into `Problem::splits`).
+    split: Option<usize>,
+    /// The padded blocks, for a group the tight path does not take (index into
+    /// `Problem::general`).
+    general: Option<usize>,
+    /// The usual groups, unpadded, for the Newton steps' own code (see [`Tight`]).
+    tight: Option<Tight>,
+}
+
+/// A group's block over its entries padded to [`BLOCK`] and to [`MAX_EQ`] equality rows.
+#[derive(Debug, Clone)]
+struct General {
     /// The shared variable's column of its rows.
     g_shared: VR,
     /// A over its entries, transposed (entry × equality row).
     a: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
-    /// G_g⁻¹ when G_g is square (padded with the identity), with P_g = G_g⁻ᵀ A_gᵀ and
-    /// q_g = G_g⁻¹ g_shared: then the block's share of the reduced system is −P_gᵀW²P_g,
-    /// and all else about it is constant.
+    /// G_g⁻¹ when G_g is square (padded with the identity), with P_g = G_g⁻ᵀ A_gᵀ: then
+    /// the block's share of the reduced system is −P_gᵀW²P_g, and all else about it is
+    /// constant.
     inverse: Option<nalgebra::SMatrix<f64, BLOCK, BLOCK>>,
     p: nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
-    q: V4,
-    /// Otherwise, where possible: a square part (rows that make G_g square, second-order
-    /// cones first) and extra non-negative rows (a soft finger's second torsion row, a
-    /// load's peak and limit rows), solved through a k × k Schur complement.
-    split: Option<Split>,
-    /// The usual groups once more, unpadded, for the Newton steps' own code (see [`Tight`]).
-    tight: Option<Tight>,
 }
 
 /// A group the Newton steps work in plain arrays of its own size, with no sizes to test at
@@ -1219,7 +1249,8 @@ struct Factor<'a> {
     lu: nalgebra::LU<f64, nalgebra::Const<{ MAX_EQ + 1 }>, nalgebra::Const<{ MAX_EQ + 1 }>>,
     /// The symmetric scaling of the reduced system (its LU is of diag(b) T diag(b)).
     balance: VT,
-    /// Per group: W² over its square part, and its extra rows' entries.
+    /// Per group the tight path does not take (by `GroupData::general`): W² over its
+    /// square part, and its extra rows' entries.
     w2: Vec<(M4, V4)>,
     /// Per group: W² of a [`Three`] group (zeros for the others).
     tight: Vec<TightScaling>,
@@ -1450,7 +1481,7 @@ fn solve_split(
 /// A block's share of the reduced system, from its responses: A dx and the shared row gᵀ dz.
 fn subtract_responses(
     t: &mut nalgebra::SMatrix<f64, { MAX_EQ + 1 }, { MAX_EQ + 1 }>,
-    data: &GroupData,
+    data: &General,
     n_eq: usize,
     ex: &nalgebra::SMatrix<f64, BLOCK, MAX_EQ>,
     ez: &nalgebra::SMatrix<f64, MAX_ROWS, MAX_EQ>,
@@ -1524,7 +1555,7 @@ impl<'a> Factor<'a> {
             self.groups.clear();
             self.groups.resize_with(p.data.len(), || GroupFactor::Tight);
             self.w2.clear();
-            self.w2.resize(p.data.len(), (M4::zeros(), V4::zeros()));
+            self.w2.resize(p.general.len(), (M4::zeros(), V4::zeros()));
             self.tight.clear();
             self.tight.resize(p.data.len(), TightScaling::None);
         }
@@ -1551,7 +1582,8 @@ impl<'a> Factor<'a> {
                 tights[g] = TightScaling::Three(w2);
                 continue;
             }
-            if let (Some(tight), Some(sp)) = (&data.tight, &data.split) {
+            let split = data.split.map(|i| &p.splits[i]);
+            if let (Some(tight), Some(sp)) = (&data.tight, split) {
                 let (w2, omega) = split_w2(&p.cones, scaling, data, sp);
                 let gr = &mut gram;
                 let shared = match tight {
@@ -1583,22 +1615,27 @@ impl<'a> Factor<'a> {
                 t[(n_eq, n_eq)] -= ff;
                 continue;
             }
-            let (w2, omega) = match (&data.inverse, &data.split) {
+            // (Every group the tight path does not take has its padded blocks.)
+            let Some(gi) = data.general else {
+                return false;
+            };
+            let gen = &p.general[gi];
+            let (w2, omega) = match (&gen.inverse, split) {
                 (Some(_), _) => (square_group_w2(&p.cones, scaling, data), V4::zeros()),
                 (None, Some(sp)) => split_w2(&p.cones, scaling, data, sp),
                 // Neither square nor split: Problem::new refuses such groups.
                 (None, None) => return false,
             };
-            w2s[g] = (w2, omega);
-            if let Some(inverse) = &data.inverse {
+            w2s[gi] = (w2, omega);
+            if let Some(inverse) = &gen.inverse {
                 // −P_gᵀ W² P_g.
                 // (Three-entry groups take the unpadded path above.)
-                let wp = w2 * data.p;
-                subtract_gram(&mut t, &data.p, &wp, n_eq, nv);
+                let wp = w2 * gen.p;
+                subtract_gram(&mut t, &gen.p, &wp, n_eq, nv);
                 groups[g] = GroupFactor::Square(inverse);
                 continue;
             }
-            if let Some(sp) = &data.split {
+            if let Some(sp) = split {
                 // S = VᵀW'²V + Ω².
                 let mut schur = sp.v.tr_mul(&(w2 * sp.v));
                 for j in 0..BLOCK {
@@ -1617,8 +1654,8 @@ impl<'a> Factor<'a> {
                 let solve = |r1: &V4, r2: &VR| solve_split(data, sp, &schur, &w2, r1, r2);
                 // The responses to the equality multipliers, all columns at once (r₂ = 0, so
                 // y₀ = P_g): dz_e = S⁻¹ VᵀW'²P, dz_s = P − V dz_e, dx = Ĝ⁻¹ W'² dz_s.
-                let dze = schur.solve(&sp.v.tr_mul(&(w2 * data.p)));
-                let dzs = data.p - sp.v * dze;
+                let dze = schur.solve(&sp.v.tr_mul(&(w2 * gen.p)));
+                let dzs = gen.p - sp.v * dze;
                 let ex = sp.inverse * (w2 * dzs);
                 let mut ez = nalgebra::SMatrix::<f64, MAX_ROWS, MAX_EQ>::zeros();
                 for i in 0..nv {
@@ -1627,8 +1664,8 @@ impl<'a> Factor<'a> {
                 for j in 0..sp.k {
                     ez.set_row(sp.extra[j], &dze.row(j));
                 }
-                let (fx, fz) = solve(&V4::zeros(), &data.g_shared);
-                subtract_responses(&mut t, data, n_eq, &ex, &ez, &fx, &fz);
+                let (fx, fz) = solve(&V4::zeros(), &gen.g_shared);
+                subtract_responses(&mut t, gen, n_eq, &ex, &ez, &fx, &fz);
                 groups[g] = GroupFactor::Extra(Box::new(ExtraFactor {
                     split: sp,
                     schur,
@@ -1718,27 +1755,31 @@ impl<'a> Factor<'a> {
             if tight {
                 continue;
             }
+            let Some(gi) = data.general else {
+                unreachable!("a group the tight path does not take has its padded blocks")
+            };
+            let gen = &p.general[gi];
             let vars = &p.groups[g];
             let r1 = V4::from_fn(|v, _| if v < data.nv { bx[vars[v]] } else { 0.0 });
             let r2 = VR::from_fn(|i, _| data.rows.as_slice().get(i).map_or(0.0, |&r| bz[r]));
             let (x, z) = match gf {
                 GroupFactor::Extra(f) => {
-                    solve_split(data, f.split, &f.schur, &self.w2[g].0, &r1, &r2)
+                    solve_split(data, f.split, &f.schur, &self.w2[gi].0, &r1, &r2)
                 }
                 GroupFactor::Square(inverse) => {
                     let dz = inverse.tr_mul(&r1);
-                    let x = square_x(inverse, &self.w2[g].0, &r2, &dz);
+                    let x = square_x(inverse, &self.w2[gi].0, &r2, &dz);
                     let mut z = VR::zeros();
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz);
                     (x, z)
                 }
                 GroupFactor::Tight => unreachable!("a tight group is solved above"),
             };
-            let ax = data.a.tr_mul(&x);
+            let ax = gen.a.tr_mul(&x);
             for eq in 0..n_eq {
                 rhs[eq] -= ax[eq];
             }
-            rhs[n_eq] -= data.g_shared.dot(&z);
+            rhs[n_eq] -= gen.g_shared.dot(&z);
             own.general.push((x, z, r2));
         }
         let scaled = rhs.component_mul(&self.balance);
@@ -1786,9 +1827,13 @@ impl<'a> Factor<'a> {
                     z - f.ez * dy_t - f.fz * dshared,
                 ),
                 GroupFactor::Square(inverse) => {
-                    let dz4 = z.fixed_rows::<BLOCK>(0) - data.p * dy_t;
-                    let r2 = r2 - data.g_shared * dshared;
-                    let x = square_x(inverse, &self.w2[g].0, &r2, &dz4);
+                    let Some(gi) = data.general else {
+                        unreachable!("a square group has its padded blocks")
+                    };
+                    let gen = &p.general[gi];
+                    let dz4 = z.fixed_rows::<BLOCK>(0) - gen.p * dy_t;
+                    let r2 = r2 - gen.g_shared * dshared;
+                    let x = square_x(inverse, &self.w2[gi].0, &r2, &dz4);
                     let mut z = VR::zeros();
                     z.fixed_rows_mut::<BLOCK>(0).copy_from(&dz4);
                     (x, z)
