@@ -765,8 +765,9 @@ impl Small {
 
 /// What a group's block needs that does not change between iterations. The padded
 /// blocks ([`General`]) and the split ([`Split`]) live in the problem's own vectors, by
-/// index: most groups are [`Tight`] and need neither, and inline they doubled every
-/// group's entry (1.9 KB, 1,900 pages touched at 1,024 contacts where 950 do).
+/// index: most groups are [`Tight`] and need neither, and inline they made every group's
+/// entry about 1.95 KB rather than 0.97 (at 1,024 point contacts the process then took
+/// 1,905 page faults, 1,745 now).
 #[derive(Debug, Clone)]
 struct GroupData {
     nv: usize,
