@@ -288,14 +288,23 @@ pub enum Job {
         text: String,
         base: Option<PathBuf>,
     },
-    /// Nothing to analyse: an entry that could not be read, or a line that is not text.
-    Failed { source: String, error: Error },
+    /// Nothing to analyse: an entry that could not be read, or a line that is not text
+    /// (`line`: of a JSON Lines input, where the failure is one line's).
+    Failed {
+        source: String,
+        line: Option<usize>,
+        error: Error,
+    },
 }
 
 /// A job's grasp, validated, or why there is none.
 #[derive(Debug)]
 pub struct Loaded {
     pub source: String,
+    /// The input file (`source` without a record's `:LINE`), and a JSON Lines record's
+    /// line: where a CI annotation points.
+    pub file: String,
+    pub line: Option<usize>,
     /// A JSON Lines record's `id`, where it could be read.
     pub id: Option<crate::model::Id>,
     pub result: Result<Grasp, Error>,
@@ -311,6 +320,8 @@ impl Job {
                     .and_then(|bytes| crate::load_at(&bytes, settings, source.directory()));
                 Loaded {
                     source: source.display(),
+                    file: source.display(),
+                    line: None,
                     id: None,
                     result,
                 }
@@ -324,18 +335,33 @@ impl Job {
                 let (id, result) =
                     crate::input::parse_json_grasp(&text, line, settings, base.as_deref());
                 Loaded {
+                    file: record_file(&source, Some(line)),
                     source,
+                    line: Some(line),
                     id,
                     result: result.map_err(Error::from),
                 }
             }
-            Job::Failed { source, error } => Loaded {
+            Job::Failed {
                 source,
+                line,
+                error,
+            } => Loaded {
+                file: record_file(&source, line),
+                source,
+                line,
                 id: None,
                 result: Err(error),
             },
         }
     }
+}
+
+/// A record's `FILE:LINE` source without its `:LINE`.
+fn record_file(source: &str, line: Option<usize>) -> String {
+    line.and_then(|l| source.strip_suffix(&format!(":{l}")))
+        .unwrap_or(source)
+        .to_string()
 }
 
 /// The jobs of the entries, in order: a TOML input is one job, a JSON Lines input one job
@@ -369,6 +395,7 @@ impl Iterator for Jobs {
                 Entry::Unreadable(source, error) => {
                     return Some(Job::Failed {
                         source: source.display(),
+                        line: None,
                         error,
                     })
                 }
@@ -385,11 +412,13 @@ impl Iterator for Jobs {
                                 base: source.directory().map(Path::to_path_buf),
                                 reader,
                                 line: 0,
+                                any: false,
                             })
                         }
                         Err(e) => {
                             return Some(Job::Failed {
                                 source: source.display(),
+                                line: None,
                                 error: ReadError::from(e).into(),
                             })
                         }
@@ -407,10 +436,34 @@ struct Lines {
     base: Option<PathBuf>,
     reader: Box<dyn BufRead>,
     line: usize,
+    /// Whether it has given a job yet: an input with no record at all (empty, or blank
+    /// lines only) is an error, as a directory with no grasp files is (a CI gate that
+    /// checked nothing does not pass).
+    any: bool,
 }
 
 impl Lines {
     fn next_job(&mut self) -> Option<Job> {
+        let job = self.next_line_job();
+        if job.is_some() {
+            self.any = true;
+            return job;
+        }
+        if self.any {
+            return None;
+        }
+        self.any = true;
+        Some(Job::Failed {
+            source: self.name.clone(),
+            line: None,
+            error: InputError::new(
+                "holds no grasp: a JSON Lines input needs one JSON object per non-empty line",
+            )
+            .into(),
+        })
+    }
+
+    fn next_line_job(&mut self) -> Option<Job> {
         let limit = MAX_INPUT_BYTES as u64;
         loop {
             let mut buf = Vec::new();
@@ -426,6 +479,7 @@ impl Lines {
                     self.reader = Box::new(io::empty());
                     return Some(Job::Failed {
                         source,
+                        line: Some(self.line),
                         error: ReadError::from(e).into(),
                     });
                 }
@@ -448,6 +502,7 @@ impl Lines {
                 e.line = Some(self.line);
                 return Some(Job::Failed {
                     source,
+                    line: Some(self.line),
                     error: e.into(),
                 });
             }
@@ -472,6 +527,7 @@ impl Lines {
                     err.line = Some(self.line);
                     Job::Failed {
                         source,
+                        line: Some(self.line),
                         error: err.into(),
                     }
                 }

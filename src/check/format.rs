@@ -175,13 +175,13 @@ impl Reporter for Github {
         let (line, column, title, message) = match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => return Ok(()),
             Outcome::Checked { failures, .. } => (
-                r.expect_line().unwrap_or(1),
+                r.expect_line().or(r.line).unwrap_or(1),
                 None,
                 "grasp check: expectation not met".to_string(),
                 failures.join("; "),
             ),
             Outcome::Error(e) => (
-                e.as_input().and_then(|i| i.line).unwrap_or(1),
+                e.as_input().and_then(|i| i.line).or(r.line).unwrap_or(1),
                 e.as_input().and_then(|i| i.column),
                 format!(
                     "grasp check: {} error",
@@ -194,11 +194,11 @@ impl Reporter for Github {
         writeln!(
             out,
             "::error file={},line={line}{col},title={}::{}",
-            gh_property(&r.source),
+            gh_property(&r.file),
             gh_property(&title),
             gh_data(&message)
         )?;
-        self.rows.push((r.source.clone(), line, message));
+        self.rows.push((r.file.clone(), line, message));
         Ok(())
     }
 
@@ -289,7 +289,7 @@ pub struct Junit {
 
 impl Reporter for Junit {
     fn file(&mut self, r: &FileResult, _: &mut dyn Write) -> io::Result<()> {
-        let name = xml_attr(&r.source);
+        let (name, file) = (xml_attr(&r.source), xml_attr(&r.file));
         let body = match &r.outcome {
             Outcome::Checked { failures, .. } if failures.is_empty() => String::new(),
             Outcome::Checked { failures, .. } => format!(
@@ -305,7 +305,7 @@ impl Reporter for Junit {
             ),
         };
         self.cases.push(format!(
-            "    <testcase classname=\"grasp check\" name=\"{name}\" file=\"{name}\">{body}</testcase>\n"
+            "    <testcase classname=\"grasp check\" name=\"{name}\" file=\"{file}\">{body}</testcase>\n"
         ));
         Ok(())
     }

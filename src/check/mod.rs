@@ -36,6 +36,9 @@ pub struct CheckOptions {
 #[derive(Debug)]
 pub struct FileResult {
     pub source: String,
+    /// The input file and a JSON Lines record's line ([`crate::batch::Loaded`]).
+    pub file: String,
+    pub line: Option<usize>,
     /// A JSON Lines record's `id`, where it could be read.
     pub id: Option<crate::model::Id>,
     pub outcome: Outcome,
@@ -94,6 +97,8 @@ impl FileResult {
         };
         FileResult {
             source: loaded.source,
+            file: loaded.file,
+            line: loaded.line,
             id: loaded.id,
             outcome,
         }

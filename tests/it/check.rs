@@ -175,6 +175,51 @@ fn github_format() {
 }
 
 #[test]
+fn json_lines_cases_point_at_their_file_and_line() {
+    // A passing record, a blank line, a failing record with and without `expect`, and a
+    // line that is not JSON: annotations name the file (not FILE:LINE, which no CI can
+    // open) and each record's own line.
+    let json = |toml: String| -> serde_json::Value { toml::from_str(&toml).unwrap() };
+    let mut expects = json(pinch());
+    expects["expect"] = serde_json::json!({"force_closure": true});
+    let stream = format!(
+        "{}\n\n{}\n{}\n{{\"contact\": [}}\n",
+        json(closed()),
+        expects,
+        json(pinch())
+    );
+    let t = tempfile::tempdir().unwrap();
+    fs::write(t.path().join("s.jsonl"), stream).unwrap();
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "github", "s.jsonl"]),
+        2,
+    );
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "{text}");
+    for (l, n) in lines.iter().zip([3, 4, 5]) {
+        assert!(
+            l.starts_with(&format!("::error file=s.jsonl,line={n},")),
+            "{text}"
+        );
+    }
+    assert!(lines[2].contains(",col=14,title=grasp check%3A input error::invalid JSON"));
+    let text = stdout(
+        grasp()
+            .current_dir(t.path())
+            .args(["check", "--format", "junit", "s.jsonl"]),
+        2,
+    );
+    for n in [1, 3, 4, 5] {
+        assert!(
+            text.contains(&format!("name=\"s.jsonl:{n}\" file=\"s.jsonl\">")),
+            "{text}"
+        );
+    }
+}
+
+#[test]
 fn expectations_on_margin_epsilon_and_loads() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path();

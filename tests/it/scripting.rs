@@ -137,6 +137,35 @@ fn a_bad_line_in_the_middle_is_an_error_record_and_the_stream_goes_on() {
 }
 
 #[test]
+fn a_stream_with_no_grasp_is_an_error_for_analyze_and_check() {
+    // Empty, or blank lines only: like a directory with no grasp files, a CI gate that
+    // checked nothing must not pass.
+    for stream in ["", "\n  \r\n\n"] {
+        let out = run(&["analyze", "--input", "jsonl", "-"], stream);
+        assert_eq!(out.status.code(), Some(2), "{stream:?}");
+        let recs = lines(&out.stdout);
+        assert_eq!(recs.len(), 1, "{stream:?}");
+        assert_eq!(recs[0]["source"], "-");
+        assert_eq!(recs[0]["error"]["kind"], "input");
+        assert!(recs[0]["error"]["message"]
+            .as_str()
+            .unwrap()
+            .starts_with("holds no grasp"));
+        let out = run(&["check", "--input", "jsonl", "-"], stream);
+        assert_eq!(out.status.code(), Some(2), "{stream:?}");
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(text.contains("ERROR -: holds no grasp"), "{text}");
+    }
+    // One record and blank lines: the record alone, no error.
+    let good = as_json(&root().join("grasps/box-soft-fingers.toml"));
+    let out = run(
+        &["check", "--input", "jsonl", "-"],
+        &format!("\n{good}\n\n"),
+    );
+    assert_eq!(out.status.code(), Some(0));
+}
+
+#[test]
 fn ids_are_strings_or_integers_and_json_refuses_what_toml_refuses() {
     let good = as_json(&root().join("grasps/planar-rectangle.toml"));
     let with = |id: serde_json::Value| {
