@@ -69,7 +69,8 @@ pub struct Quality {
 /// All quality measures. `singular_values` are G_L's. When the grasp is not force-closure,
 /// ε's lower bound is 0 and its upper bound h_W(−u) for the direction `weak` (normalised
 /// coordinates; the unresisted wrench, or the margin program's dual when that failed its
-/// check): 0 for a checked certificate, and a true bound in any case.
+/// check): 0 to rounding (about 1e-16) for a checked certificate, and a true bound in any
+/// case.
 pub fn quality(
     map: &GraspMap,
     singular_values: &[f64],
