@@ -110,10 +110,13 @@ pub fn quality(
         singular_values[..p].iter().product()
     };
     // The two measures are independent: compute them side by side.
-    let (epsilon_l1, epsilon_linf) = rayon::join(
+    let (mut epsilon_l1, mut epsilon_linf) = rayon::join(
         || eps(Sections::Exact, Norm::L1),
         || request.linf.then(|| eps(Sections::Exact, Norm::LInf)),
     );
+    if let Some(linf) = &mut epsilon_linf {
+        cross_bound(map, Sections::Exact, &mut epsilon_l1, linf);
+    }
     Quality {
         characteristic_length: map.length,
         epsilon_l1,
@@ -121,12 +124,44 @@ pub fn quality(
         min_singular_value: smin,
         isotropy: if smax > 0.0 { smin / smax } else { 0.0 },
         ellipsoid_volume: volume,
-        linearized: request.friction_cone_edges.map(|n| Linearized {
-            friction_cone_edges: n,
-            epsilon_l1: eps(Sections::Pyramid(n), Norm::L1),
-            epsilon_linf: eps(Sections::Pyramid(n), Norm::LInf),
+        linearized: request.friction_cone_edges.map(|n| {
+            let (mut l1, mut linf) = (
+                eps(Sections::Pyramid(n), Norm::L1),
+                eps(Sections::Pyramid(n), Norm::LInf),
+            );
+            cross_bound(map, Sections::Pyramid(n), &mut l1, &mut linf);
+            Linearized {
+                friction_cone_edges: n,
+                epsilon_l1: l1,
+                epsilon_linf: linf,
+            }
         }),
     }
+}
+
+/// Each ε bounds the other. W_L1 ⊆ W_L∞ ⊆ k W_L1 (k contacts: each normal force ≤ 1 makes
+/// their sum ≤ k), so ε_L∞ / k ≤ ε_L1 ≤ ε_L∞; and each one's weakest direction is a
+/// support query for the other, a proven upper bound. Where one method stalls (the L1
+/// polytope on μ in the tens of thousands, say) the other's bracket then still bounds it:
+/// the best estimate of either is never above the other's.
+fn cross_bound(map: &GraspMap, sections: Sections, l1: &mut Epsilon, linf: &mut Epsilon) {
+    let k = map.models.len() as f64;
+    let tighten = |e: &mut Epsilon, norm, direction: &[f64]| {
+        if direction.iter().all(|x| *x == 0.0) {
+            return;
+        }
+        let h = SupportFn::new(map, sections, norm).eval(direction).0;
+        if h < e.upper {
+            e.upper = h;
+            e.value = h;
+            e.weakest_wrench = direction.to_vec();
+        }
+    };
+    let (from_l1, from_linf) = (l1.weakest_wrench.clone(), linf.weakest_wrench.clone());
+    tighten(l1, Norm::L1, &from_linf);
+    tighten(linf, Norm::LInf, &from_l1);
+    l1.lower = l1.lower.max(linf.lower / k).min(l1.upper);
+    linf.lower = linf.lower.max(l1.lower).min(linf.upper);
 }
 
 /// h_W(u) and a support point of W in direction u (normalised wrench space).
