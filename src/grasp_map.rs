@@ -35,9 +35,8 @@ pub struct GraspMap {
     pub g_c: DMatrix<f64>,
     /// L of theory §3.
     pub length: f64,
-    /// ℓ of theory §3: max_i |p_i − c̄|; when all contacts coincide (to rounding,
-    /// [`centroid_and_spread`]), the largest soft finger's γ, or L without soft fingers
-    /// (README, "Contacts that coincide").
+    /// ℓ of theory §3: max_i |p_i − c̄|; L when all contacts coincide (to rounding,
+    /// [`centroid_and_spread`]; README, "Contacts that coincide").
     pub spread: f64,
     /// c̄ of theory §3, the contacts' centroid (object frame).
     pub centroid: Vector3<f64>,
@@ -55,19 +54,10 @@ impl GraspMap {
         let length = grasp.characteristic_length();
         let positions: Vec<Vector3<f64>> = grasp.contacts.iter().map(|c| c.position()).collect();
         let (centroid, spread, coincide) = centroid_and_spread(&positions);
-        // Contacts at one point have no spread to measure torques by. Their only torques
-        // are soft fingers' torsion, and the largest γ is the grasp's own length that does
-        // not move with the object origin (L does: then the verdict's torsion term did);
-        // without soft fingers they resist no torque at all, and L keeps a load's torque
-        // weighed against its force in any unit (README, "Contacts that coincide").
-        let gamma_max = (grasp.contacts.iter())
-            .filter_map(|c| c.model.gamma())
-            .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.max(g))));
-        let spread = match (coincide, gamma_max) {
-            (false, _) => spread,
-            (true, Some(gamma)) => gamma,
-            (true, None) => length,
-        };
+        // Contacts at one point have no spread to measure torques by; L is a length of the
+        // grasp's own (README, "Contacts that coincide"), so a load's torque keeps its
+        // weight against its force in any unit.
+        let spread = if coincide { length } else { spread };
         let models: Vec<ContactModel> = grasp.contacts.iter().map(|c| c.model).collect();
         let mut offsets = Vec::with_capacity(k + 1);
         let mut m = 0;

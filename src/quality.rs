@@ -69,8 +69,7 @@ pub struct Quality {
 /// All quality measures. `singular_values` are G_L's. When the grasp is not force-closure,
 /// ε's lower bound is 0 and its upper bound h_W(−u) for the direction `weak` (normalised
 /// coordinates; the unresisted wrench, or the margin program's dual when that failed its
-/// check): 0 to rounding (about 1e-16) for a checked certificate, and a true bound in any
-/// case.
+/// check): 0 to rounding for a checked certificate, and a true bound in any case.
 pub fn quality(
     map: &GraspMap,
     singular_values: &[f64],
@@ -114,7 +113,7 @@ pub fn quality(
         || eps(Sections::Exact, Norm::L1),
         || request.linf.then(|| eps(Sections::Exact, Norm::LInf)),
     );
-    if let Some(linf) = &mut epsilon_linf {
+    if let (true, Some(linf)) = (closed, &mut epsilon_linf) {
         cross_bound(map, Sections::Exact, &mut epsilon_l1, linf);
     }
     Quality {
@@ -129,7 +128,9 @@ pub fn quality(
                 eps(Sections::Pyramid(n), Norm::L1),
                 eps(Sections::Pyramid(n), Norm::LInf),
             );
-            cross_bound(map, Sections::Pyramid(n), &mut l1, &mut linf);
+            if closed {
+                cross_bound(map, Sections::Pyramid(n), &mut l1, &mut linf);
+            }
             Linearized {
                 friction_cone_edges: n,
                 epsilon_l1: l1,
@@ -139,13 +140,15 @@ pub fn quality(
     }
 }
 
-/// Each ε bounds the other. W_L1 ⊆ W_L∞ ⊆ k W_L1 (k contacts: each normal force ≤ 1 makes
-/// their sum ≤ k), so ε_L∞ / k ≤ ε_L1 ≤ ε_L∞; and each one's weakest direction is a
-/// support query for the other, a proven upper bound. Where one method stalls (the L1
-/// polytope on μ in the tens of thousands, say) the other's bracket then still bounds it:
-/// the best estimate of either is never above the other's.
+/// Each ε bounds the other (force-closure grasps; for the others both are 0 and their
+/// uppers come from the unresisted wrench). W_L1 ⊆ W_L∞, so ε_L1 ≤ ε_L∞; and each one's
+/// weakest direction is a support query for the other, a proven upper bound. Where one
+/// method stalls (the L1 polytope on μ in the tens of thousands, say) the other's direction
+/// still bounds it from above: ε_L1's best estimate is never above ε_L∞'s. (W_L∞ ⊆ k W_L1
+/// would also give ε_L1 ≥ ε_L∞ / k, but it is not taken: `check`'s `min_epsilon` reads
+/// ε_L1's lower bound, and only `--format json` computes ε_L∞, so the verdict would depend
+/// on the format. An upper bound decides no expectation.)
 fn cross_bound(map: &GraspMap, sections: Sections, l1: &mut Epsilon, linf: &mut Epsilon) {
-    let k = map.models.len() as f64;
     let tighten = |e: &mut Epsilon, norm, direction: &[f64]| {
         if direction.iter().all(|x| *x == 0.0) {
             return;
@@ -160,7 +163,7 @@ fn cross_bound(map: &GraspMap, sections: Sections, l1: &mut Epsilon, linf: &mut 
     let (from_l1, from_linf) = (l1.weakest_wrench.clone(), linf.weakest_wrench.clone());
     tighten(l1, Norm::L1, &from_linf);
     tighten(linf, Norm::LInf, &from_l1);
-    l1.lower = l1.lower.max(linf.lower / k).min(l1.upper);
+    l1.lower = l1.lower.min(l1.upper);
     linf.lower = linf.lower.max(l1.lower).min(linf.upper);
 }
 

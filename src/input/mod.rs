@@ -796,7 +796,7 @@ impl Ctx<'_> {
             None if far > 0.0 => far,
             None => 1.0,
         };
-        let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions);
+        let (_, spread, coincide) = crate::grasp_map::centroid_and_spread(&positions);
         if !spread.is_finite() {
             let i = (0..positions.len())
                 .max_by(|&a, &b| positions[a].norm().total_cmp(&positions[b].norm()))
@@ -806,7 +806,9 @@ impl Ctx<'_> {
                 "is so far from the other contacts that their distance overflows",
             ));
         }
-        let size = spread.max(l);
+        // ℓ as the grasp map takes it: L where all contacts coincide (the spread is then 1, a
+        // number, not a length: with it the limit depended on the unit).
+        let size = if coincide { l } else { spread.max(l) };
         for (i, c) in contacts.iter().enumerate() {
             let Some(gamma) = c.model.gamma() else {
                 continue;

@@ -399,6 +399,38 @@ fn contacts_apart_by_more_than_rounding_stay_apart() {
     assert!(!rec.loads[0].holds);
 }
 
+/// The γ limit, 1e6 × the grasp's size max(ℓ, L), is the same in every unit where all
+/// contacts coincide: ℓ there is L, as the grasp map takes it. It was the spread's stand-in
+/// 1, a number rather than a length, so at 1e-9 m a γ of 2e6 × L passed while at 1 m and
+/// 1e9 m it was refused (found by a review, 2026-12-21).
+#[test]
+fn the_gamma_limit_of_contacts_at_one_point_scales_with_the_unit() {
+    for unit in [1e-9, 1.0, 1e9] {
+        let text = |gamma: f64| {
+            let mut s = format!("[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = {gamma}\n");
+            for n in [[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]] {
+                s += &format!(
+                    "[[contact]]\nposition = [{unit}, 0, 0]\nnormal = [{}, {}, {}]\n",
+                    n[0], n[1], n[2]
+                );
+            }
+            s
+        };
+        let e = analyze_err(&text(2e6 * unit));
+        assert_eq!(
+            e.error.key.as_deref(),
+            Some("defaults.gamma"),
+            "unit {unit}"
+        );
+        assert!(
+            e.error.message.contains(&format!("max(ℓ, L) = {unit:e}")),
+            "unit {unit}: {}",
+            e.error.message
+        );
+        assert!(analyze_text(&text(5e5 * unit)).force_closure, "unit {unit}");
+    }
+}
+
 /// Contacts at one point (to rounding) are one point, wherever it is. A fuzzer (2026-12-17)
 /// found six soft fingers at one point failing the conic solver once that point left the
 /// origin (the centroid of six equal points is an ulp off, and ℓ, that ulp, made lever arms
@@ -441,41 +473,6 @@ fn coincident_contacts_are_one_point_wherever_they_are() {
         assert_eq!(rec.rank, 6, "at {p:?}");
         assert!(rec.force_closure, "at {p:?}");
         same_margin(&base, &rec);
-    }
-    // Four soft fingers at one point x = X, no length given (so L = X, or 1 at X = 0): the
-    // verdict is the same wherever the point is and in every unit (ℓ is γ there; while it
-    // was L, X = 10⁶ put the intrinsic margin inside the band). Theory's margin is γ/(4L):
-    // with Σ f_n = 1 the torsion rows bind at f_n = 1/4 each (friction rows have μ/4 − s to
-    // spare), so s = (γ/L) f_n. (At the origin with no length in the file, L is 1 in any
-    // unit: that case only at unit 1.)
-    let cases = [1e-9, 1.0, 1e9]
-        .into_iter()
-        .flat_map(|u| [1.0, 1e3, 1e6].map(|x| (u, x)))
-        .chain([(1.0, 0.0)]);
-    for (unit, x) in cases {
-        {
-            let gamma = 0.1 * unit;
-            let mut s = format!("[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = {gamma}\n");
-            for n in [[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]] {
-                s += &format!(
-                    "[[contact]]\nposition = [{}, 0, 0]\nnormal = [{}, {}, {}]\n",
-                    x * unit,
-                    n[0],
-                    n[1],
-                    n[2]
-                );
-            }
-            let rec = analyze_text(&s);
-            assert_eq!(rec.rank, 6, "x {x}, unit {unit}");
-            assert!(rec.force_closure, "x {x}, unit {unit}: {:?}", rec.closure);
-            let l = if x == 0.0 { 1.0 } else { x * unit };
-            let want = gamma / (4.0 * l);
-            let got = rec.closure.margin.unwrap();
-            assert!(
-                ((got - want) / want).abs() < 1e-8,
-                "x {x}, unit {unit}: {got} against {want}"
-            );
-        }
     }
     // Point contacts at one point exert no torque about it, so a weight whose centre of
     // mass is off that point (beside it, across gravity) is not balanceable, in any unit

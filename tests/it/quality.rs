@@ -695,10 +695,10 @@ fn epsilon_linf_is_at_least_epsilon_l1_on_wide_soft_fingers() {
 const HIGH_MU: &str = r#"{"id": 61, "space": "spatial", "contact": [{"position": [0.02712016948872339, 1.2762722929587262, -0.08883836895066494], "normal": [-0.1278122296685639, -0.9562398881344182, -0.2631906348786479], "type": "frictionless", "max_normal_force": 4.402729973186844}, {"position": [-0.31165060573371006, 0.399486084230093, 0.14943706854278505], "normal": [0.5452472354333219, -0.7071766419451563, 0.4501184836679027], "type": "soft-finger", "mu": 87992.76682159955, "gamma": 5.282807530373321e-06}, {"position": [-0.260711283374445, -0.3906762529974307, 0.23669921101155522], "normal": [0.8894917211258, 0.4549855705480055, 0.04233920927188106], "type": "soft-finger", "mu": 2868.9466543297567, "gamma": 0.07187143222727241}, {"position": [-0.23855949048075456, -0.3777029551597597, -0.6836569550481401], "normal": [0.4986388056682667, 0.09821607668343332, 0.861227579541342], "type": "point-with-friction", "mu": 29.72949528743642}], "load": [{"mass": 1.3138505306106794, "center_of_mass": [0.234776047433718, 0.22036852009700753, -0.07609138964849055]}, {"mass": 1.4603513038772604, "center_of_mass": [0.10933561163234234, -0.2673225407282717, 0.2213557514841737]}]}"#;
 const HIGH_MU_TURNED: &str = r#"{"id": 61, "space": "spatial", "contact": [{"position": [0.20101805450949378, -1.1060090084206369, -0.6114201012549827], "normal": [-0.05198816340318435, 0.6632787002813216, 0.7465645294407471], "type": "frictionless", "max_normal_force": 4.402729973186844}, {"position": [-0.29935376972944416, -0.3964354064375046, -0.17964675915207534], "normal": [0.1202660774971692, 0.9720774007907457, -0.20149838082563387], "type": "soft-finger", "mu": 87992.76682159955, "gamma": 5.282807530373321e-06}, {"position": [-0.3866363098544748, 0.325559954211475, 0.1454231912189117], "normal": [0.7497753267338916, -0.042112701852643014, -0.6603510276843344], "type": "soft-finger", "mu": 2868.9466543297567, "gamma": 0.07187143222727241}, {"position": [0.15357663930791618, -0.02844096175249556, 0.8015998456674166], "normal": [-0.06937381170220841, 0.428914466244427, -0.9006773311770228], "type": "point-with-friction", "mu": 29.72949528743642}], "load": [{"mass": 1.3138505306106794, "center_of_mass": [0.25737880273559205, -0.1294329023432939, -0.16271217646619912], "gravity": [5.550935554936674, -3.7429567811006117, 7.170320006788593]}, {"mass": 1.4603513038772604, "center_of_mass": [-0.06270646543978517, 0.3513644838389686, -0.07088641728980415], "gravity": [5.550935554936674, -3.7429567811006117, 7.170320006788593]}]}"#;
 
-/// ε_L1 and ε_L∞ bound each other: W_L1 ⊆ W_L∞ ⊆ k W_L1, so ε_L∞/k ≤ ε_L1 ≤ ε_L∞, and each
-/// one's weakest direction is a support query for the other. On the turned copy of
-/// `HIGH_MU` the L1 polytope stalls and the sphere search reaches its cap; ε_L1 was
-/// [0, 27.6] there, with ε_L∞ at 1.80. Now its bracket is proven from ε_L∞'s and holds the
+/// ε_L1 and ε_L∞ bound each other: W_L1 ⊆ W_L∞, so ε_L1 ≤ ε_L∞, and each one's weakest
+/// direction is a support query for the other. On the turned copy of `HIGH_MU` the L1
+/// polytope stalls and the sphere search reaches its cap; ε_L1 was [0, 27.6] there, with
+/// ε_L∞ at 1.80. Now its upper bound comes from ε_L∞'s direction and lies within 2 % of the
 /// unturned copy's ε_L1 (ε does not change when the grasp turns about the origin).
 #[test]
 fn each_epsilon_bounds_the_other() {
@@ -721,18 +721,18 @@ fn each_epsilon_bounds_the_other() {
     // The unturned copy meets the tolerance on its own, and both ε_L∞ brackets agree.
     assert!(p1.upper - p1.lower <= 1e-3 * p1.upper, "{p1:?}");
     assert!(pinf.lower <= rinf.upper && rinf.lower <= pinf.upper);
-    // The turned copy: ε_L1 ≥ ε_L∞/4 > 0, its value not above ε_L∞, and the true ε_L1
+    // The turned copy: its value not above ε_L∞, within 2 % of the true ε_L1, and that
     // (within the unturned bracket) inside its bracket.
-    assert!(r1.lower >= rinf.lower / 4.0 && r1.lower > 0.0, "{r1:?}");
     assert!(
         r1.upper <= rinf.upper && r1.value == r1.upper,
         "{r1:?} {rinf:?}"
     );
+    assert!(r1.upper <= 1.02 * p1.upper, "{r1:?} {p1:?}");
     assert!(
         r1.lower <= p1.upper && p1.lower <= r1.upper,
         "{r1:?} {p1:?}"
     );
-    // Every bracket in both records respects ε_L1 ≤ ε_L∞ ≤ 4 ε_L1.
+    // Every bracket in both records respects ε_L1 ≤ ε_L∞ ≤ 4 ε_L1 (4 contacts).
     for (a, b) in [(&p1, &pinf), (&r1, &rinf)] {
         assert!(a.lower <= b.upper && b.lower <= 4.0 * a.upper);
     }
