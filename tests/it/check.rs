@@ -41,6 +41,16 @@ fn stdout(cmd: &mut Command, code: i32) -> String {
     String::from_utf8(out.get_output().stdout.clone()).unwrap()
 }
 
+/// `grasp check --format FORMAT PATH` run in `dir`, its stdout (exit status `code`).
+fn check_format(dir: &Path, format: &str, path: &str, code: i32) -> String {
+    stdout(
+        grasp()
+            .current_dir(dir)
+            .args(["check", "--format", format, path]),
+        code,
+    )
+}
+
 #[test]
 fn brief_format_and_exit_status() {
     let t = tempfile::tempdir().unwrap();
@@ -87,12 +97,7 @@ fn runs_are_deterministic_whatever_the_parallelism() {
             .args(["check", "--format", "json", "--jobs", "2", "a"]),
         2,
     );
-    let again = stdout(
-        grasp()
-            .current_dir(t.path())
-            .args(["check", "--format", "json", "a"]),
-        2,
-    );
+    let again = check_format(t.path(), "json", "a", 2);
     assert_eq!(one, two);
     assert_eq!(one, again);
 }
@@ -101,12 +106,7 @@ fn runs_are_deterministic_whatever_the_parallelism() {
 fn json_format_adds_expect() {
     let t = tempfile::tempdir().unwrap();
     tree(t.path());
-    let text = stdout(
-        grasp()
-            .current_dir(t.path())
-            .args(["check", "--format", "json", "a"]),
-        2,
-    );
+    let text = check_format(t.path(), "json", "a", 2);
     let recs: Vec<serde_json::Value> = text
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -130,12 +130,7 @@ fn json_format_adds_expect() {
 fn junit_format() {
     let t = tempfile::tempdir().unwrap();
     tree(t.path());
-    let text = stdout(
-        grasp()
-            .current_dir(t.path())
-            .args(["check", "--format", "junit", "a"]),
-        2,
-    );
+    let text = check_format(t.path(), "junit", "a", 2);
     assert!(text.starts_with("<?xml"));
     assert!(
         text.contains("<testsuites name=\"grasp check\" tests=\"4\" failures=\"1\" errors=\"1\">"),
@@ -151,12 +146,7 @@ fn junit_format() {
 fn github_format() {
     let t = tempfile::tempdir().unwrap();
     tree(t.path());
-    let text = stdout(
-        grasp()
-            .current_dir(t.path())
-            .args(["check", "--format", "github", "a"]),
-        2,
-    );
+    let text = check_format(t.path(), "github", "a", 2);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 3, "{text}");
     // failures point at the [expect] table (line 10 of pinch.toml), errors at the bad key
@@ -190,12 +180,7 @@ fn json_lines_cases_point_at_their_file_and_line() {
     );
     let t = tempfile::tempdir().unwrap();
     fs::write(t.path().join("s.jsonl"), stream).unwrap();
-    let text = stdout(
-        grasp()
-            .current_dir(t.path())
-            .args(["check", "--format", "github", "s.jsonl"]),
-        2,
-    );
+    let text = check_format(t.path(), "github", "s.jsonl", 2);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 4, "{text}");
     for (l, n) in lines.iter().zip([3, 4, 5]) {
@@ -205,12 +190,7 @@ fn json_lines_cases_point_at_their_file_and_line() {
         );
     }
     assert!(lines[2].contains(",col=14,title=grasp check%3A input error::invalid JSON"));
-    let text = stdout(
-        grasp()
-            .current_dir(t.path())
-            .args(["check", "--format", "junit", "s.jsonl"]),
-        2,
-    );
+    let text = check_format(t.path(), "junit", "s.jsonl", 2);
     for n in [1, 3, 4, 5] {
         assert!(
             text.contains(&format!("name=\"s.jsonl:{n}\" file=\"s.jsonl\">")),
