@@ -483,7 +483,7 @@ fn contacts(args: ContactsArgs) -> io::Result<ExitStatus> {
                 if InputFormat::from(args.input).is_json_lines(source) =>
             {
                 return usage(
-                    "JSON Lines holds several grasps: give --output-dir DIR to write one file each",
+                    "a JSON Lines input can hold several grasps: give --output-dir DIR to write one file each",
                 )
             }
             [_] => batch::ContactsOutput::Stdout,
