@@ -304,6 +304,17 @@ impl GraspMap {
     }
 }
 
+/// The grasp's size max(ℓ, L) that bounds γ (`max_mu` times it, README "Input format"):
+/// ℓ is L where all contacts coincide, as [`GraspMap::new`] takes it (`spread` is then the
+/// number 1, not a length). From [`centroid_and_spread`]'s spread and coincidence.
+pub fn torsion_size(spread: f64, coincide: bool, length: f64) -> f64 {
+    if coincide {
+        length
+    } else {
+        spread.max(length)
+    }
+}
+
 /// c̄ and ℓ of theory §3: the contacts' centroid and their largest distance from it, computed
 /// without overflow where the result is finite (1 when they coincide); and whether they all
 /// coincide, when G_c gives them no lever arms. They coincide when every coordinate of every

@@ -76,8 +76,8 @@ pub fn robust(
     // the grasp's size max(ℓ, L)), where lognormal noise of large σ would leave them.
     let size = {
         let positions: Vec<_> = grasp.contacts.iter().map(|c| c.position()).collect();
-        let (_, spread, _) = crate::grasp_map::centroid_and_spread(&positions);
-        spread.max(grasp.characteristic_length())
+        let (_, spread, coincide) = crate::grasp_map::centroid_and_spread(&positions);
+        crate::grasp_map::torsion_size(spread, coincide, grasp.characteristic_length())
     };
     let draw = |i: usize| {
         let g = perturbed(

@@ -782,6 +782,7 @@ impl Ctx<'_> {
             }
             far = far.max(r);
         }
+        let given = length.is_some();
         let l = match length {
             Some((l, span)) => {
                 if !(far / l).is_finite() {
@@ -806,9 +807,7 @@ impl Ctx<'_> {
                 "is so far from the other contacts that their distance overflows",
             ));
         }
-        // ℓ as the grasp map takes it: L where all contacts coincide (the spread is then 1, a
-        // number, not a length: with it the limit depended on the unit).
-        let size = if coincide { l } else { spread.max(l) };
+        let size = crate::grasp_map::torsion_size(spread, coincide, l);
         for (i, c) in contacts.iter().enumerate() {
             let Some(gamma) = c.model.gamma() else {
                 continue;
@@ -820,8 +819,13 @@ impl Ctx<'_> {
                     key,
                     span,
                     format!(
-                        "must be at most {:e} × the grasp's size max(ℓ, L) = {size:e} (larger torsional friction is not supported), got {gamma:e}",
-                        self.settings.max_mu
+                        "must be at most {:e} × the grasp's size max(ℓ, L) = {size:e} (larger torsional friction is not supported), got {gamma:e}{}",
+                        self.settings.max_mu,
+                        if !given {
+                            "; L is the contacts' largest distance from the object origin unless object.characteristic_length gives it"
+                        } else {
+                            ""
+                        }
                     ),
                 ));
             }

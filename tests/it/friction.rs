@@ -503,3 +503,31 @@ fn min_force_closure_probability_uses_the_interval_lower_end() {
         "{text}"
     );
 }
+
+/// Sampled γ stays under the limit a file must meet, 1e6 × max(ℓ, L), with ℓ = L where all
+/// contacts coincide. That cap took the spread's stand-in 1 there, so below L = 1 samples
+/// could carry γ up to 1e6 in any unit: four soft fingers at one point with γ = 9e5 L gave
+/// odds of 0.97 at 1 m and 10³ m and a solver failure at 1e-3 m and 1e-9 m, on the same
+/// draws (found by a review, 2026-12-21). Now the same odds in every unit.
+#[test]
+fn sampled_gamma_of_contacts_at_one_point_is_capped_alike_in_every_unit() {
+    let text = |x: f64| {
+        let mut s = format!(
+            "[defaults]\ntype = \"soft-finger\"\nmu = 0.5\ngamma = {}\n",
+            9e5 * x
+        );
+        for n in [[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]] {
+            s += &format!(
+                "[[contact]]\nposition = [{x}, 0, 0]\nnormal = [{}, {}, {}]\n",
+                n[0], n[1], n[2]
+            );
+        }
+        s + "[uncertainty]\nposition = 0.0\nnormal = 0.0\nmu = 6.0\nsamples = 300\nseed = 1\n"
+    };
+    let odds = |x: f64| robust_of(&text(x), &options())["force_closure_probability"].clone();
+    let at_one = odds(1.0);
+    assert!(at_one.as_f64().is_some(), "{at_one}");
+    for x in [1e-9, 1e-3, 1e3] {
+        assert_eq!(odds(x), at_one, "x {x}");
+    }
+}
