@@ -304,9 +304,9 @@ impl GraspMap {
     }
 }
 
-/// The grasp's size max(ℓ, L) that bounds γ (`max_mu` times it, README "Input format"):
-/// ℓ is L where all contacts coincide, as [`GraspMap::new`] takes it (`spread` is then the
-/// number 1, not a length). From [`centroid_and_spread`]'s spread and coincidence.
+/// The grasp's size max(ℓ, L) that bounds γ (`max_mu` times it; README, "The grasp file
+/// format"): ℓ is L where all contacts coincide, as [`GraspMap::new`] takes it (`spread` is
+/// then the number 1, not a length). From [`centroid_and_spread`]'s spread and coincidence.
 pub fn torsion_size(spread: f64, coincide: bool, length: f64) -> f64 {
     if coincide {
         length
