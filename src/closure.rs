@@ -129,16 +129,22 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
             continue;
         }
         let key = (exact, formulation);
-        if !programs.iter().any(|(k, _)| *k == key) {
-            let rho = if exact { 1.0 } else { reported_rho };
-            programs.push((key, margin_program(map, rank, rho, formulation).0));
-        }
-        let program = &programs
-            .iter()
-            .find(|(k, _)| *k == key)
-            .expect("built above")
-            .1;
-        let m = match solve_margin(map, rank, program, formulation, settings, attempt) {
+        let rho_stage = if exact { 1.0 } else { reported_rho };
+        let solved = point_margin(map, rank, rho_stage, stage, settings).map_or_else(
+            || {
+                if !programs.iter().any(|(k, _)| *k == key) {
+                    programs.push((key, margin_program(map, rank, rho_stage, formulation).0));
+                }
+                let program = &programs
+                    .iter()
+                    .find(|(k, _)| *k == key)
+                    .expect("built above")
+                    .1;
+                solve_margin(map, rank, program, formulation, settings, attempt)
+            },
+            Ok,
+        );
+        let m = match solved {
             Ok(m) => m,
             Err(f) => {
                 problem = f;
@@ -229,8 +235,14 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         };
         if let (true, Some(_), Some(reported)) = (exact, &verdict, margin) {
             if !same_sign(reported) {
-                let (program, _) = margin_program(map, rank, reported_rho, formulation);
-                let again = solve_margin(map, rank, &program, formulation, settings, attempt)
+                let again = point_margin(map, rank, reported_rho, stage, settings)
+                    .map_or_else(
+                        || {
+                            let (program, _) = margin_program(map, rank, reported_rho, formulation);
+                            solve_margin(map, rank, &program, formulation, settings, attempt)
+                        },
+                        Ok,
+                    )
                     .map(|again| again.optimum.map(|(x, _)| x * factor));
                 match again {
                     Ok(x) if same_sign(x) => margin = Some(x),
@@ -308,15 +320,21 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
     let mut programs: Vec<(Formulation, Program)> = Vec::new();
     for stage in program::stages_for(&settings.solver) {
         let (formulation, attempt) = stage;
-        if !programs.iter().any(|(f, _)| *f == formulation) {
-            programs.push((formulation, margin_program(map, rank, 1.0, formulation).0));
-        }
-        let program = &programs
-            .iter()
-            .find(|(f, _)| *f == formulation)
-            .expect("built above")
-            .1;
-        let m = match solve_margin(map, rank, program, formulation, settings, attempt) {
+        let solved = point_margin(map, rank, 1.0, stage, settings).map_or_else(
+            || {
+                if !programs.iter().any(|(f, _)| *f == formulation) {
+                    programs.push((formulation, margin_program(map, rank, 1.0, formulation).0));
+                }
+                let program = &programs
+                    .iter()
+                    .find(|(f, _)| *f == formulation)
+                    .expect("built above")
+                    .1;
+                solve_margin(map, rank, program, formulation, settings, attempt)
+            },
+            Ok,
+        );
+        let m = match solved {
             Ok(m) => m,
             Err(f) => {
                 last = Some(f);
@@ -428,13 +446,36 @@ fn solve_margin(
     settings: &Settings,
     attempt: Attempt,
 ) -> Result<Optimum, Failure> {
-    let m = map.columns();
     let sol: Solution = program.solve_with(&settings.solver, attempt)?;
+    Ok(optimum(map, rank, formulation, sol))
+}
+
+/// The dedicated stage's margin program (`margin_program(map, rank, ρ, DEDICATED)`) on the
+/// solver for grasps of point contacts ([`crate::ipm::point`]), which needs no
+/// [`Program`] built: `None` for any other stage or grasp, or if it does not converge (the
+/// stage's program then goes to the general dedicated solver).
+fn point_margin(
+    map: &GraspMap,
+    rank: &Rank,
+    rho: f64,
+    (formulation, attempt): (Formulation, Attempt),
+    settings: &Settings,
+) -> Option<Optimum> {
+    if attempt != Attempt::Dedicated || formulation != program::DEDICATED {
+        return None;
+    }
+    let sol = crate::ipm::point::margin(map, rank, 1.0 / rho.max(1.0), &settings.solver)?.ok()?;
+    Some(optimum(map, rank, formulation, sol))
+}
+
+/// A margin program's solution in the grasp's terms.
+fn optimum(map: &GraspMap, rank: &Rank, formulation: Formulation, sol: Solution) -> Optimum {
+    let m = map.columns();
     let vars = Variables::new(map, rank, formulation);
-    Ok(Optimum {
+    Optimum {
         optimum: (sol.status == Status::Solved).then(|| (sol.x[m], vars.forces(&sol.x[..m]))),
         dual: vars.balance_dual(&sol.z[..vars.balance_rows(map)]),
-    })
+    }
 }
 
 /// The margin program of theory §4 in the programs' variables (forces, torsion as τ/ℓ):

@@ -551,6 +551,11 @@ impl Svd {
         Some((rows, b))
     }
 
+    /// Entry `column` of row `j` of [`Svd::row_form`]'s rows (V_r's column j).
+    pub fn row_entry(&self, j: usize, column: usize) -> f64 {
+        self.v[(column, j)]
+    }
+
     /// A dual vector y of [`Svd::row_form`]'s rows as one of A's rows: w = U_r S_r⁻¹ y, so
     /// that w · A x = y · V_rᵀ x.
     pub fn from_row_dual(&self, y: &[f64], rank: usize) -> Vec<f64> {

@@ -15,6 +15,8 @@
 //! load, a structure it does not know) is a [`Failure`], and the caller falls back to
 //! clarabel; what it does solve is checked by the caller like any other solution.
 
+pub mod point;
+
 use crate::settings::SolverSettings;
 use crate::socp::{Failure, Program, Solution, Status};
 

@@ -164,6 +164,77 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     assert!(solved * 100 >= total * 97, "{solved}/{total}");
 }
 
+/// The solver for grasps of point contacts (`grasp::ipm::point`, which `closure` tries
+/// first for them) on random point-contact grasps of 3–256 contacts, with friction from
+/// 4e-4 to 7 and mixed: every margin within 1e-9 of clarabel's at 1e-12, and of the general
+/// dedicated solver's on the same program; where it does not converge, neither does that.
+#[test]
+fn the_point_contact_solver_agrees_with_the_references() {
+    let settings = Settings::default();
+    let solver = SolverSettings::default();
+    let mut rng = XorShift::new(20261221);
+    let (mut solved, mut total) = (0, 0);
+    let (mut worst_ref, mut worst_general): (f64, f64) = (0.0, 0.0);
+    for k in [3, 4, 4, 4, 5, 6, 7, 8, 12, 16, 32, 64, 128, 256] {
+        for variant in 0..4 {
+            let mut cs = random_contacts(&mut rng, k, &[1]);
+            for (i, c) in cs.iter_mut().enumerate() {
+                c.mu *= match variant {
+                    1 => 1e-3,
+                    2 => 10.0,
+                    3 if i % 2 == 0 => 1e-3,
+                    3 => 10.0,
+                    _ => 1.0,
+                };
+            }
+            let text = toml(&cs, "", false);
+            let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+            let map = GraspMap::new(&grasp).unwrap();
+            let r = rank(&map, &settings);
+            let m = map.columns();
+            let mut normals = vec![0.0; m];
+            for i in 0..map.models.len() {
+                normals[map.normal_column(i)] = 1.0;
+            }
+            if r.svd.row_space(&normals, r.rank).0 <= settings.internal_force_tolerance {
+                continue;
+            }
+            let Some(ours) = grasp::ipm::point::margin(&map, &r, 1.0, &solver) else {
+                assert!(r.rank < 6, "a full-rank point-contact grasp is its shape");
+                continue;
+            };
+            total += 1;
+            let (dedicated, _) = margin_program(&map, &r, 1.0, DEDICATED);
+            let general = dedicated.solve_with(&solver, Attempt::Dedicated);
+            let ours = match ours {
+                Ok(ours) => ours,
+                Err(f) => {
+                    // Where it fails, so does the general solver (clarabel then decides):
+                    // seen on grasps that are far from closure with μ ≈ 5e-4.
+                    assert!(general.is_err(), "k {k}, variant {variant}: {}\n{text}", f.status);
+                    continue;
+                }
+            };
+            solved += 1;
+            assert_eq!(ours.status, Status::Solved);
+            let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
+            let tight = reference(&plain, m).expect("the reference solves it");
+            worst_ref = worst_ref.max((ours.x[m] - tight).abs());
+            if let Ok(general) = general {
+                worst_general = worst_general.max((ours.x[m] - general.x[m]).abs());
+            }
+        }
+    }
+    eprintln!(
+        "point contacts: {solved}/{total} solved; off the 1e-12 reference {worst_ref:e}, \
+         off the general solver {worst_general:e}"
+    );
+    assert!(total >= 40, "{total}");
+    assert!(worst_ref <= 1e-9, "{worst_ref:e}");
+    assert!(worst_general <= 1e-9, "{worst_general:e}");
+    assert!(solved * 100 >= total * 90, "{solved}/{total}");
+}
+
 /// The load program (theory §6) on the dedicated solver and on clarabel: the same least
 /// peak normal force for gravity and a twist on random grasps, and the dedicated solver
 /// never "solves" one clarabel finds infeasible. (Loads go to clarabel first; the dedicated
