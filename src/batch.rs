@@ -68,16 +68,35 @@ impl Source {
                 if meta.is_file() && meta.len() > limit {
                     return Err(too_large(meta.len()).into());
                 }
-                // A regular file's size sizes the buffer (a four-contact file comes in one
-                // `read` and its end in a second; `take` hides the size, so a larger one
-                // comes in chunks doubling from 8 KiB); a pipe or device named on the command
-                // line (`<(…)`) is read as a stream. Either way no more than the limit is read.
-                let hint = if meta.is_file() { meta.len() + 1 } else { 0 };
-                let mut bytes = Vec::with_capacity(hint as usize);
-                (&mut file)
-                    .take(limit + 1)
-                    .read_to_end(&mut bytes)
-                    .map_err(ReadError::from)?;
+                // A regular file is read to the size it has (one `read` for a small file: a
+                // batch reads thousands, and confirming the end costs a second); the buffer
+                // holds one byte more, so a file that grew since is seen and read on as a
+                // stream. A pipe or device named on the command line (`<(…)`) is read as a
+                // stream. Either way no more than the limit is read.
+                let mut bytes = Vec::new();
+                let mut complete = false;
+                if meta.is_file() {
+                    let len = meta.len() as usize;
+                    bytes.resize(len + 1, 0);
+                    let mut filled = 0;
+                    while filled < len {
+                        match file.read(&mut bytes[filled..]) {
+                            Ok(0) => break,
+                            Ok(n) => filled += n,
+                            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                            Err(e) => return Err(ReadError::from(e).into()),
+                        }
+                    }
+                    bytes.truncate(filled);
+                    // (Size 0 may be a pseudo-file that has content, as in /proc: read on.)
+                    complete = filled == len && len > 0;
+                }
+                if !complete {
+                    (&mut file)
+                        .take(limit + 1 - bytes.len() as u64)
+                        .read_to_end(&mut bytes)
+                        .map_err(ReadError::from)?;
+                }
                 bytes
             }
         };
@@ -720,6 +739,36 @@ fn file_stem(p: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A file is read whole at every size up to the limit, and one over it is refused; a
+    /// file whose size says 0 is read as a stream (a pseudo-file such as /proc's has
+    /// content all the same).
+    #[test]
+    fn a_file_is_read_whole() {
+        let root = tempfile::tempdir().unwrap();
+        for len in [0, 1, 7, 4095, 4096, 4097, 100_000, MAX_INPUT_BYTES] {
+            let path = root.path().join(format!("{len}.toml"));
+            let text: Vec<u8> = (0..len).map(|i| b'a' + (i % 26) as u8).collect();
+            std::fs::write(&path, &text).unwrap();
+            let got = Source::Path(path)
+                .read()
+                .map_err(|e| e.to_string())
+                .unwrap();
+            assert_eq!(got, text, "{len} bytes");
+        }
+        let path = root.path().join("big.toml");
+        std::fs::write(&path, vec![b'#'; MAX_INPUT_BYTES + 1]).unwrap();
+        assert!(Source::Path(path).read().is_err());
+        let status = Path::new("/proc/self/status");
+        if status.exists() {
+            let got = Source::Path(status.to_path_buf()).read().unwrap();
+            assert!(
+                got.starts_with(b"Name:"),
+                "{}",
+                String::from_utf8_lossy(&got)
+            );
+        }
+    }
 
     /// Names where byte order and `Path` order part: `-`, ` ` and `.` sort below `/` as
     /// bytes, yet a directory's contents come before its longer-named siblings.

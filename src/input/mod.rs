@@ -733,11 +733,10 @@ impl Ctx<'_> {
             ])
             .map_err(|why| fail(&why.to_string()))?;
             out.push(Contact {
-                name: Some(format!(
-                    "{} {}",
-                    name.as_deref().unwrap_or(&t.path),
-                    jaw.sign()
-                )),
+                name: Some(match name.as_deref() {
+                    Some(name) => format!("{name} {}", jaw.sign()),
+                    None => format!("{} {}", t.path, jaw.sign()),
+                }),
                 model,
                 pose: IsometryMatrix3::from_parts(Translation3::from(hit.point), rotation),
                 max_normal_force,
@@ -1214,13 +1213,13 @@ fn uncertainty(t: &Table) -> Result<Uncertainty> {
 /// every check, and only a failing check writes it out.
 #[derive(Debug, Clone, Copy)]
 struct KeyPath<'k> {
-    path: &'k str,
+    path: &'k TablePath<'k>,
     key: &'k str,
 }
 
 impl std::fmt::Display for KeyPath<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        if self.path.is_empty() {
+        if self.path.is_top() {
             f.write_str(self.key)
         } else {
             write!(f, "{}.{}", self.path, self.key)
@@ -1228,15 +1227,40 @@ impl std::fmt::Display for KeyPath<'_> {
     }
 }
 
+/// A table's own key path: written out (`contact[2]`) only if an error needs it, since
+/// every contact, load and gripper table has one.
+#[derive(Debug, Clone)]
+enum TablePath<'a> {
+    /// Any key path ("" at the top level).
+    Text(String),
+    /// Item i of an array of tables.
+    Item(&'a str, usize),
+}
+
+impl TablePath<'_> {
+    fn is_top(&self) -> bool {
+        matches!(self, TablePath::Text(t) if t.is_empty())
+    }
+}
+
+impl std::fmt::Display for TablePath<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            TablePath::Text(t) => f.write_str(t),
+            TablePath::Item(key, i) => write!(f, "{key}[{i}]"),
+        }
+    }
+}
+
 /// A table of the document with its key path, for keyed errors.
 struct Table<'a, 'i> {
     entries: Vec<(&'a str, Option<Range<usize>>, &'a Node<'i>)>,
-    path: String,
+    path: TablePath<'a>,
     span: Option<Range<usize>>,
 }
 
 impl<'a, 'i> Table<'a, 'i> {
-    fn new(t: &'a [document::Entry<'i>], path: String, span: Option<Range<usize>>) -> Self {
+    fn new(t: &'a [document::Entry<'i>], path: TablePath<'a>, span: Option<Range<usize>>) -> Self {
         let entries = t
             .iter()
             .map(|(k, ks, v)| (k.as_ref(), ks.clone(), v))
@@ -1275,7 +1299,7 @@ impl<'a, 'i> Table<'a, 'i> {
     fn check_keys(&self, allowed: &[&str]) -> Result<()> {
         for (k, span, _) in &self.entries {
             if !allowed.contains(k) {
-                let place = if self.path.is_empty() {
+                let place = if self.path.is_top() {
                     "at the top level".to_string()
                 } else {
                     format!("in {}", self.path)
@@ -1344,16 +1368,13 @@ fn boolean(v: &Node, key: impl Display + Copy) -> Result<bool> {
 
 fn table<'a, 'i>(v: &'a Node<'i>, key: impl Display + Copy) -> Result<Table<'a, 'i>> {
     match &v.value {
-        Value::Table(t) => Ok(Table::new(t, key.to_string(), v.span())),
+        Value::Table(t) => Ok(Table::new(t, TablePath::Text(key.to_string()), v.span())),
         _ => Err(type_error(v, key, "a table")),
     }
 }
 
 /// `[[contact]]` tables (or an inline array of tables), keyed `contact[i]` from 0.
-fn array_of_tables<'a, 'i>(
-    v: &'a Node<'i>,
-    key: impl Display + Copy,
-) -> Result<Vec<Table<'a, 'i>>> {
+fn array_of_tables<'a, 'i>(v: &'a Node<'i>, key: &'a str) -> Result<Vec<Table<'a, 'i>>> {
     let Value::Array(items) = &v.value else {
         return Err(type_error(
             v,
@@ -1364,7 +1385,10 @@ fn array_of_tables<'a, 'i>(
     items
         .iter()
         .enumerate()
-        .map(|(i, item)| table(item, &format!("{key}[{i}]")))
+        .map(|(i, item)| match &item.value {
+            Value::Table(t) => Ok(Table::new(t, TablePath::Item(key, i), item.span())),
+            _ => Err(type_error(item, &format!("{key}[{i}]"), "a table")),
+        })
         .collect()
 }
 

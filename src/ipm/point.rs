@@ -36,8 +36,9 @@ type M3 = [[f64; 3]; 3];
 #[derive(Debug, Clone, Copy)]
 struct Contact {
     p: [[f64; E]; 3],
-    /// μ/κ: the cone head's coefficient on the normal entry.
+    /// μ/κ: the cone head's coefficient on the normal entry, and its inverse.
     a: f64,
+    a_inv: f64,
     /// slack/κ: the cone head's coefficient on σ (with a minus sign).
     c: f64,
 }
@@ -46,7 +47,7 @@ impl Contact {
     /// D⁻ᵀ v: the u with Dᵀ u = v (Dᵀ u = (u₁, u₂, a u₀)).
     #[inline(always)]
     fn d_inv_t(&self, v: &V3) -> V3 {
-        [v[2] / self.a, v[0], v[1]]
+        [v[2] * self.a_inv, v[0], v[1]]
     }
 
     /// Dᵀ v.
@@ -64,7 +65,7 @@ impl Contact {
     /// D⁻¹ v.
     #[inline(always)]
     fn d_inv(&self, v: &V3) -> V3 {
-        [v[1], v[2], v[0] / self.a]
+        [v[1], v[2], v[0] * self.a_inv]
     }
 
     /// P y.
@@ -181,6 +182,22 @@ fn norm_inf(v: &[V3]) -> f64 {
         .fold(0.0, |m, a| if a > m || a.is_nan() { a } else { m })
 }
 
+/// One contact's term of S = Σ (W P)ᵀ (W P), into the upper triangle of `gram`: a Gram
+/// matrix of W P, not Pᵀ W² P (W² formed from w̄ loses the small eigenvalues of cones near
+/// their boundary).
+#[inline(always)]
+fn gram_add(gram: &mut [[f64; E]; E], contact: &Contact, w: &M3) {
+    let p = &contact.p;
+    let wp: [[f64; E]; 3] = std::array::from_fn(|j| {
+        std::array::from_fn(|e| w[j][0] * p[0][e] + w[j][1] * p[1][e] + w[j][2] * p[2][e])
+    });
+    for (a, row) in gram.iter_mut().enumerate() {
+        for (b, v) in row.iter_mut().enumerate().skip(a) {
+            *v += wp[0][a] * wp[0][b] + wp[1][a] * wp[1][b] + wp[2][a] * wp[2][b];
+        }
+    }
+}
+
 /// The program's data, and the reduced system at the current scaling.
 #[derive(Debug, Default)]
 struct Work {
@@ -192,9 +209,8 @@ struct Work {
     h: Rows,
     /// b of the turned rows, H e₇.
     b: Rows,
-    /// Per contact W, and W P (rows as in [`Contact::p`]), at the current scaling.
+    /// Per contact W at the current scaling.
     w: Vec<M3>,
-    wp: Vec<[[f64; E]; 3]>,
     /// The Cholesky factor of the reduced system's leading block, and its last column.
     chol: Option<nalgebra::Cholesky<f64, nalgebra::Const<{ E - 1 }>>>,
     last: Rows,
@@ -265,8 +281,8 @@ struct Vectors {
     spare: Step,
     res: Rhs,
     rhs: Rhs,
-    /// x, s, z, and the rest of one iteration's vectors.
-    v: [Vec<V3>; 13],
+    /// x, s, z, the rest of one iteration's vectors, and the best iterate's x and z.
+    v: [Vec<V3>; 14],
 }
 
 thread_local! {
@@ -320,6 +336,7 @@ impl Work {
                     std::array::from_fn(|e| t2[e]),
                 ],
                 a,
+                a_inv: 1.0 / a,
                 c,
             };
             for e in 0..E {
@@ -355,48 +372,52 @@ impl Work {
         self.h = h;
         self.gamma = gamma;
         self.w.resize(k, [[0.0; 3]; 3]);
-        self.wp.resize(k, [[0.0; E]; 3]);
         self.chol = None;
         Some(())
     }
 
-    /// W of every cone at (s, z); false if either has left the cones' interior.
-    fn scale(&mut self, s: &[V3], z: &[V3]) -> bool {
-        for ((w, s), z) in self.w.iter_mut().zip(s).zip(z) {
+    /// W of every cone at (s, z), λ = W z, and the reduced system at that scaling,
+    /// factored (in one pass); `Err` says why not: a point left the cones' interior, or
+    /// the system is singular.
+    fn scale(&mut self, s: &[V3], z: &[V3], lambda: &mut [V3]) -> Result<(), &'static str> {
+        let mut gram = [[0.0; E]; E];
+        let blocks = self.contacts.iter().zip(self.w.iter_mut());
+        for ((contact, w), ((s, z), l)) in blocks.zip(s.iter().zip(z).zip(lambda)) {
             let mut wbar = [0.0; 3];
             let Some(eta) = soc_scaling(s, z, &mut wbar) else {
-                return false;
+                return Err("left the cones");
             };
             *w = w_matrix(eta, &wbar);
+            *l = mul3(w, z);
+            gram_add(&mut gram, contact, w);
         }
-        true
+        self.factor(&gram)
+            .then_some(())
+            .ok_or("singular Newton system")
     }
 
-    /// The reduced system at this scaling, [S γe₇; γe₇ᵀ 0] with S = Σ (W P)ᵀ (W P),
-    /// factored; false if it is singular. (A Gram matrix of W P, not Pᵀ W² P: W² formed
-    /// from w̄ loses the small eigenvalues of cones near their boundary.) Near the optimum S
-    /// alone is nearly singular, along the direction the border fixes; the system is
-    /// nonsingular exactly when S is positive definite on the border's complement, here
-    /// S's leading 6 × 6 block, which is factored by Cholesky. The last row and column
-    /// then give dy₇ and dσ directly.
-    fn factor(&mut self) -> bool {
-        let mut s = [[0.0; E]; E];
-        for ((contact, wp), w) in self.contacts.iter().zip(self.wp.iter_mut()).zip(&self.w) {
-            let p = &contact.p;
-            *wp = std::array::from_fn(|j| {
-                std::array::from_fn(|e| w[j][0] * p[0][e] + w[j][1] * p[1][e] + w[j][2] * p[2][e])
-            });
-            for (a, row) in s.iter_mut().enumerate() {
-                for (b, v) in row.iter_mut().enumerate().skip(a) {
-                    *v += wp[0][a] * wp[0][b] + wp[1][a] * wp[1][b] + wp[2][a] * wp[2][b];
-                }
-            }
+    /// The reduced system at W = I, factored (the start).
+    fn factor_at_identity(&mut self) -> bool {
+        let mut gram = [[0.0; E]; E];
+        for (contact, w) in self.contacts.iter().zip(self.w.iter_mut()) {
+            *w = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+            gram_add(&mut gram, contact, w);
         }
-        if !s.iter().flatten().all(|v| v.is_finite()) {
+        self.factor(&gram)
+    }
+
+    /// The reduced system [S γe₇; γe₇ᵀ 0] from S's upper triangle (`gram`, see
+    /// [`gram_add`]), factored; false if it is singular. Near the optimum S alone is nearly
+    /// singular, along the direction the border fixes; the system is nonsingular exactly
+    /// when S is positive definite on the border's complement, here S's leading 6 × 6
+    /// block, which is factored by Cholesky. The last row and column then give dy₇ and dσ
+    /// directly.
+    fn factor(&mut self, gram: &[[f64; E]; E]) -> bool {
+        if !gram.iter().flatten().all(|v| v.is_finite()) {
             return false;
         }
-        let inner = Inner::from_fn(|a, b| s[a.min(b)][a.max(b)]);
-        self.last = Rows::from_fn(|a, _| s[a][E - 1]);
+        let inner = Inner::from_fn(|a, b| gram[a.min(b)][a.max(b)]);
+        self.last = Rows::from_fn(|a, _| gram[a][E - 1]);
         self.chol = inner.cholesky();
         self.chol.is_some()
     }
@@ -420,15 +441,13 @@ impl Work {
             .expect("factored before the Newton solves");
         let mut r1 = -rhs.by;
         let mut r2 = rhs.bsigma;
-        let blocks = self.contacts.iter().zip(&self.wp).zip(&self.w);
-        for (((contact, wp), w), (bx, bz)) in blocks.zip(rhs.bx.iter().zip(&rhs.bz)) {
+        let blocks = self.contacts.iter().zip(&self.w);
+        for ((contact, w), (bx, bz)) in blocks.zip(rhs.bx.iter().zip(&rhs.bz)) {
             let u = contact.d_inv_t(bx);
             r2 += contact.c * u[0];
-            let wu = mul3(w, &u);
-            for e in 0..E {
-                r1[e] += wp[0][e] * wu[0] + wp[1][e] * wu[1] + wp[2][e] * wu[2]
-                    - (contact.p[0][e] * bz[0] + contact.p[1][e] * bz[1] + contact.p[2][e] * bz[2]);
-            }
+            // Pᵀ (W (W u) − bz): W applied twice, never W² formed (see `factor`).
+            let w2u = mul3(w, &mul3(w, &u));
+            contact.pt_add(&[w2u[0] - bz[0], w2u[1] - bz[1], w2u[2] - bz[2]], &mut r1);
         }
         let y7 = r2 / self.gamma;
         let head = chol.solve(&InnerRows::from_fn(|a, _| r1[a] - self.last[a] * y7));
@@ -497,13 +516,13 @@ impl Work {
     }
 }
 
-/// The iterate kept when the iterations stall: its worst measure, and the point.
+/// The iterate kept when the iterations stall: its worst measure, σ, y and its iteration
+/// (x and z are kept in [`Vectors`]).
+#[derive(Debug, Clone, Copy)]
 struct Best {
     merit: f64,
-    x: Vec<V3>,
     sigma: f64,
     y: Rows,
-    z: Vec<V3>,
     at: u32,
 }
 
@@ -545,15 +564,11 @@ fn solve(
     let degree = k as f64;
     let b = work.b;
     let turned = (work.h, 2.0 / work.h.dot(&work.h));
-    const E0: V3 = [1.0, 0.0, 0.0];
 
     // Start as the parent does: least squares at W = I, the margin lowered until every cone
     // holds its point at depth 1 (the program's strictly feasible line), the dual pushed
     // into the cones.
-    work.w
-        .iter_mut()
-        .for_each(|w| *w = [E0, [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
-    if !work.factor() {
+    if !work.factor_at_identity() {
         return Err(fail("singular at the start", 0));
     }
     let Vectors {
@@ -570,7 +585,7 @@ fn solve(
     res.fit(k);
     rhs.fit(k);
     v.iter_mut().for_each(|v| fit(v, k));
-    let [x, s, z, rx, rz, lambda, sds_a, dc, ds, sds, next_s, next_z, _] = v;
+    let [x, s, z, rx, rz, lambda, sds_a, dc, ds, sds, next_s, next_z, best_x, best_z] = v;
     rhs.by = b;
     work.solve(rhs, true, step, spare, res);
     x.copy_from_slice(&step.dx);
@@ -614,12 +629,14 @@ fn solve(
     let (scale_p, scale_d) = (2.0, 2.0);
     let mut best: Option<Best> = None;
     let finish = |x: &[V3], sigma: f64, y: &Rows, z: &[V3], iterations| {
-        let mut xs = x.as_flattened().to_vec();
+        let mut xs = Vec::with_capacity(3 * k + 1);
+        xs.extend_from_slice(x.as_flattened());
         xs.push(sigma);
         // The program's own rows' duals: y = H ỹ.
         let (h, f) = turned;
         let y = y - h * (f * h.dot(y));
-        let mut all = y.as_slice().to_vec();
+        let mut all = Vec::with_capacity(E + 3 * k);
+        all.extend_from_slice(y.as_slice());
         all.extend_from_slice(z.as_flattened());
         Solution {
             status: Status::Solved,
@@ -628,10 +645,16 @@ fn solve(
             iterations,
         }
     };
-    let give_up = |best: Option<Best>, why: &str, it| match best {
-        Some(b) if b.merit <= settings.tolerance => Ok(finish(&b.x, b.sigma, &b.y, &b.z, b.at)),
-        _ => Err(fail(why, it)),
-    };
+    macro_rules! give_up {
+        ($why:expr, $it:expr) => {
+            match best {
+                Some(b) if b.merit <= settings.tolerance => {
+                    Ok(finish(best_x, b.sigma, &b.y, best_z, b.at))
+                }
+                _ => Err(fail($why, $it)),
+            }
+        };
+    }
     let cap = MAX_ITER.min(settings.max_iter);
     for it in 0..cap {
         // Residuals: rx = c + Aᵀy + Gᵀz, ry = A x − b, rz = G x + s (h = 0).
@@ -660,7 +683,7 @@ fn solve(
         let rel_gap = gap_abs / (1.0 + pcost.abs().min(dcost.abs()));
         let own = gap_abs / pcost.abs().max(dcost.abs());
         if !(pres.is_finite() && dres.is_finite() && rel_gap.is_finite()) {
-            return give_up(best, "lost its way (a non-finite iterate)", it);
+            return give_up!("lost its way (a non-finite iterate)", it);
         }
         if pres <= tol && dres <= tol && (gap_abs <= 0.01 * tol || own <= tol) {
             return Ok(finish(x, sigma, &y, z, it));
@@ -669,41 +692,27 @@ fn solve(
         match &mut best {
             _ if merit > settings.tolerance => {}
             Some(b) if merit >= b.merit => {}
-            Some(b) => {
-                b.merit = merit;
-                b.x.copy_from_slice(x);
-                b.sigma = sigma;
-                b.y = y;
-                b.z.copy_from_slice(z);
-                b.at = it;
-            }
-            None => {
+            _ => {
                 best = Some(Best {
                     merit,
-                    x: x.clone(),
                     sigma,
                     y,
-                    z: z.clone(),
                     at: it,
-                })
+                });
+                best_x.copy_from_slice(x);
+                best_z.copy_from_slice(z);
             }
         }
         if let Some(b) = &best {
             if b.merit <= settings.tolerance && it >= b.at + 4 {
-                return give_up(best, "stalled", it);
+                return give_up!("stalled", it);
             }
         }
         if norm_inf(x).max(norm_inf(z)).max(y.amax()).max(sigma.abs()) > 1e12 {
-            return give_up(best, "diverging", it);
+            return give_up!("diverging", it);
         }
-        if !work.scale(s, z) {
-            return give_up(best, "left the cones", it);
-        }
-        if !work.factor() {
-            return give_up(best, "singular Newton system", it);
-        }
-        for ((l, w), z) in lambda.iter_mut().zip(&work.w).zip(z.iter()) {
-            *l = mul3(w, z);
+        if let Err(why) = work.scale(s, z, lambda) {
+            return give_up!(why, it);
         }
         let mu = gap / degree;
 
@@ -763,7 +772,7 @@ fn solve(
         let mut alpha = (fraction * to_boundary).min(1.0);
         loop {
             if alpha.is_nan() || alpha <= 1e-12 {
-                return give_up(best, "stalled", it);
+                return give_up!("stalled", it);
             }
             let mut inside = true;
             let mut sz = 0.0;
@@ -796,7 +805,7 @@ fn solve(
         sigma += alpha * step.dsigma;
         y += step.dy * alpha;
     }
-    give_up(best, "did not converge", cap)
+    give_up!("did not converge", cap)
 }
 
 #[cfg(test)]

@@ -211,7 +211,11 @@ fn the_point_contact_solver_agrees_with_the_references() {
                 Err(f) => {
                     // Where it fails, so does the general solver (clarabel then decides):
                     // seen on grasps that are far from closure with μ ≈ 5e-4.
-                    assert!(general.is_err(), "k {k}, variant {variant}: {}\n{text}", f.status);
+                    assert!(
+                        general.is_err(),
+                        "k {k}, variant {variant}: {}\n{text}",
+                        f.status
+                    );
                     continue;
                 }
             };
