@@ -108,6 +108,13 @@ fn parts(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("margin_dedicated", k), |b| {
             b.iter(|| black_box(&dedicated).solve_with(&settings.solver, Attempt::Dedicated))
         });
+        // What `closure` runs for these grasps: the point-contact solver, no program built.
+        assert!(
+            grasp::ipm::point::margin(&map, &r, 1.0, &settings.solver).is_some_and(|s| s.is_ok())
+        );
+        g.bench_function(BenchmarkId::new("margin_point", k), |b| {
+            b.iter(|| grasp::ipm::point::margin(black_box(&map), &r, 1.0, &settings.solver))
+        });
         g.bench_function(BenchmarkId::new("margin_clarabel_fast", k), |b| {
             b.iter(|| black_box(&prog).solve_with(&settings.solver, Attempt::Fast))
         });

@@ -124,26 +124,13 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         .into_iter()
         .flat_map(|exact| program::stages_for(&settings.solver).map(move |stage| (exact, stage)));
     for (exact, stage) in stages {
-        let (formulation, attempt) = stage;
+        let (formulation, _) = stage;
         if (!exact && skip_reported) || (exact && !weighted) {
             continue;
         }
         let key = (exact, formulation);
         let rho_stage = if exact { 1.0 } else { reported_rho };
-        let solved = point_margin(map, rank, rho_stage, stage, settings).map_or_else(
-            || {
-                if !programs.iter().any(|(k, _)| *k == key) {
-                    programs.push((key, margin_program(map, rank, rho_stage, formulation).0));
-                }
-                let program = &programs
-                    .iter()
-                    .find(|(k, _)| *k == key)
-                    .expect("built above")
-                    .1;
-                solve_margin(map, rank, program, formulation, settings, attempt)
-            },
-            Ok,
-        );
+        let solved = solve_stage(map, rank, rho_stage, stage, settings, (&mut programs, key));
         let m = match solved {
             Ok(m) => m,
             Err(f) => {
@@ -235,15 +222,9 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         };
         if let (true, Some(_), Some(reported)) = (exact, &verdict, margin) {
             if !same_sign(reported) {
-                let again = point_margin(map, rank, reported_rho, stage, settings)
-                    .map_or_else(
-                        || {
-                            let (program, _) = margin_program(map, rank, reported_rho, formulation);
-                            solve_margin(map, rank, &program, formulation, settings, attempt)
-                        },
-                        Ok,
-                    )
-                    .map(|again| again.optimum.map(|(x, _)| x * factor));
+                let again =
+                    solve_stage(map, rank, reported_rho, stage, settings, (&mut vec![], ()))
+                        .map(|again| again.optimum.map(|(x, _)| x * factor));
                 match again {
                     Ok(x) if same_sign(x) => margin = Some(x),
                     // Two programs that must agree in sign do not: neither number can be
@@ -319,20 +300,14 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
     let mut last = None;
     let mut programs: Vec<(Formulation, Program)> = Vec::new();
     for stage in program::stages_for(&settings.solver) {
-        let (formulation, attempt) = stage;
-        let solved = point_margin(map, rank, 1.0, stage, settings).map_or_else(
-            || {
-                if !programs.iter().any(|(f, _)| *f == formulation) {
-                    programs.push((formulation, margin_program(map, rank, 1.0, formulation).0));
-                }
-                let program = &programs
-                    .iter()
-                    .find(|(f, _)| *f == formulation)
-                    .expect("built above")
-                    .1;
-                solve_margin(map, rank, program, formulation, settings, attempt)
-            },
-            Ok,
+        let formulation = stage.0;
+        let solved = solve_stage(
+            map,
+            rank,
+            1.0,
+            stage,
+            settings,
+            (&mut programs, formulation),
         );
         let m = match solved {
             Ok(m) => m,
@@ -436,6 +411,30 @@ fn internal_force(map: &GraspMap, f: &[f64], snap: f64) -> Vec<f64> {
         .filter(|x| x.abs() < snap * big)
         .for_each(|x| *x = 0.0);
     map.intrinsic_force_to_file(&f)
+}
+
+/// One stage's margin program (weight ρ): on the point-contact solver where it applies
+/// ([`point_margin`]), else the stage's [`Program`], built once per key of `programs`.
+fn solve_stage<K: PartialEq>(
+    map: &GraspMap,
+    rank: &Rank,
+    rho: f64,
+    stage: (Formulation, Attempt),
+    settings: &Settings,
+    (programs, key): (&mut Vec<(K, Program)>, K),
+) -> Result<Optimum, Failure> {
+    if let Some(m) = point_margin(map, rank, rho, stage, settings) {
+        return Ok(m);
+    }
+    let (formulation, attempt) = stage;
+    let i = match programs.iter().position(|(k, _)| *k == key) {
+        Some(i) => i,
+        None => {
+            programs.push((key, margin_program(map, rank, rho, formulation).0));
+            programs.len() - 1
+        }
+    };
+    solve_margin(map, rank, &programs[i].1, formulation, settings, attempt)
 }
 
 fn solve_margin(

@@ -2039,6 +2039,40 @@ fn into_cones(cones: &[Cone], u: &mut [f64]) {
     }
 }
 
+/// The step's fraction of the way to the cones' boundary: 1 − (relative gap) once the
+/// predictor reaches `NEAR_OPTIMUM` of the way from a feasible point, else `FRACTION`
+/// (README, "Choices": the dedicated solver).
+fn step_fraction(alpha_a: f64, feasible: bool, rel_gap: f64) -> f64 {
+    if alpha_a > NEAR_OPTIMUM && feasible {
+        (1.0 - rel_gap).max(FRACTION)
+    } else {
+        FRACTION
+    }
+}
+
+/// One trial of a step of `alpha` (the point it gives `inside` the cones or not, `centred`
+/// in the neighbourhood or not): whether it stands. If not, a long step that leaves the
+/// cones or the neighbourhood becomes the usual one, and a usual one that leaves the cones
+/// is shortened (rounding can put a point on the boundary).
+fn step_stands(
+    fraction: &mut f64,
+    alpha: &mut f64,
+    to_boundary: f64,
+    inside: bool,
+    centred: impl FnOnce() -> bool,
+) -> bool {
+    if *fraction > FRACTION && !(inside && centred()) {
+        *fraction = FRACTION;
+        *alpha = (FRACTION * to_boundary).min(1.0);
+        false
+    } else if !inside {
+        *alpha *= 0.8;
+        false
+    } else {
+        true
+    }
+}
+
 /// An iterate kept: its worst measure, x, y, z and its iteration.
 struct Best {
     merit: f64,
@@ -2329,11 +2363,7 @@ fn solve_in(
         // inside the cones and centred (soft fingers: 7 iterations → 4–5; README, "Speed"). Only from a feasible
         // point: an infeasible one would reach the tolerance in fewer steps, with its
         // residual just under it rather than far below.
-        let mut fraction = if alpha_a > NEAR_OPTIMUM && pres <= tol {
-            (1.0 - rel_gap).max(FRACTION)
-        } else {
-            FRACTION
-        };
+        let mut fraction = step_fraction(alpha_a, pres <= tol, rel_gap);
         let mut alpha = (fraction * to_boundary).min(1.0);
         // Rounding can still put a point on the boundary: step back until both are inside.
         loop {
@@ -2347,13 +2377,8 @@ fn solve_in(
                 *o = v + alpha * d;
             }
             let inside = interior(cones, next_s) && interior(cones, next_z);
-            if fraction > FRACTION && !(inside && centred(cones, next_s, next_z, degree)) {
-                // A long step that leaves the cones or the neighbourhood: the usual one.
-                fraction = FRACTION;
-                alpha = (fraction * to_boundary).min(1.0);
-            } else if !inside {
-                alpha *= 0.8;
-            } else {
+            let centred = || centred(cones, next_s, next_z, degree);
+            if step_stands(&mut fraction, &mut alpha, to_boundary, inside, centred) {
                 break;
             }
         }

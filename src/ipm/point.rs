@@ -13,7 +13,7 @@
 //! its duals, so the caller reads and checks the answer as it does the parent's; a unit
 //! test compares the two programs row by row.
 
-use super::{soc_det, soc_scaling, FRACTION, MAX_ITER, NEAR_OPTIMUM, NEIGHBOURHOOD};
+use super::{soc_det, soc_scaling, step_fraction, step_stands, MAX_ITER, NEIGHBOURHOOD};
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
 use crate::settings::SolverSettings;
@@ -764,11 +764,7 @@ fn solve(
             *ds = mul3(w, o);
         }
         let to_boundary = max_step(lambda, sds, &step.wdz, f64::INFINITY);
-        let mut fraction = if alpha_a > NEAR_OPTIMUM && pres <= tol {
-            (1.0 - rel_gap).max(FRACTION)
-        } else {
-            FRACTION
-        };
+        let mut fraction = step_fraction(alpha_a, pres <= tol, rel_gap);
         let mut alpha = (fraction * to_boundary).min(1.0);
         loop {
             if alpha.is_nan() || alpha <= 1e-12 {
@@ -787,13 +783,8 @@ fn solve(
                 sz += dot3(ns, nz);
                 least = least.min((soc_det(ns) * soc_det(nz)).sqrt());
             }
-            let centred = least >= NEIGHBOURHOOD * sz / degree;
-            if fraction > FRACTION && !(inside && centred) {
-                fraction = FRACTION;
-                alpha = (fraction * to_boundary).min(1.0);
-            } else if !inside {
-                alpha *= 0.8;
-            } else {
+            let centred = || least >= NEIGHBOURHOOD * sz / degree;
+            if step_stands(&mut fraction, &mut alpha, to_boundary, inside, centred) {
                 break;
             }
         }

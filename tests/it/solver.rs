@@ -101,6 +101,19 @@ fn reference(program: &grasp::socp::Program, m: usize) -> Option<f64> {
     .then(|| solver.solution.x[m])
 }
 
+/// The grasp's map and rank, if some internal force exists (the pipeline's linear-algebra
+/// test, which comes before the margin program: without one the program is infeasible).
+fn solvable(text: &str, settings: &Settings) -> Option<(GraspMap, grasp::grasp_map::Rank)> {
+    let grasp = grasp::input::parse_grasp(text, settings).unwrap();
+    let map = GraspMap::new(&grasp).unwrap();
+    let r = rank(&map, settings);
+    let mut normals = vec![0.0; map.columns()];
+    for i in 0..map.models.len() {
+        normals[map.normal_column(i)] = 1.0;
+    }
+    (r.svd.row_space(&normals, r.rank).0 > settings.internal_force_tolerance).then_some((map, r))
+}
+
 #[test]
 fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     let settings = Settings::default();
@@ -109,18 +122,10 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     let mut worst: f64 = 0.0;
     let (mut worst_ref, mut worst_clarabel): (f64, f64) = (0.0, 0.0);
     for (text, rho) in corpus() {
-        let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
-        let map = GraspMap::new(&grasp).unwrap();
-        let r = rank(&map, &settings);
-        let m = map.columns();
-        // The no-internal-force test comes first in the pipeline; skip those grasps here.
-        let mut normals = vec![0.0; m];
-        for i in 0..map.models.len() {
-            normals[map.normal_column(i)] = 1.0;
-        }
-        if r.svd.row_space(&normals, r.rank).0 <= settings.internal_force_tolerance {
+        let Some((map, r)) = solvable(&text, &settings) else {
             continue;
-        }
+        };
+        let m = map.columns();
         total += 1;
         let (dedicated, _) = margin_program(&map, &r, rho, DEDICATED);
         let ours = match dedicated.solve_with(&solver, Attempt::Dedicated) {
@@ -188,17 +193,10 @@ fn the_point_contact_solver_agrees_with_the_references() {
                 };
             }
             let text = toml(&cs, "", false);
-            let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
-            let map = GraspMap::new(&grasp).unwrap();
-            let r = rank(&map, &settings);
-            let m = map.columns();
-            let mut normals = vec![0.0; m];
-            for i in 0..map.models.len() {
-                normals[map.normal_column(i)] = 1.0;
-            }
-            if r.svd.row_space(&normals, r.rank).0 <= settings.internal_force_tolerance {
+            let Some((map, r)) = solvable(&text, &settings) else {
                 continue;
-            }
+            };
+            let m = map.columns();
             let Some(ours) = grasp::ipm::point::margin(&map, &r, 1.0, &solver) else {
                 assert!(r.rank < 6, "a full-rank point-contact grasp is its shape");
                 continue;
