@@ -11,6 +11,10 @@
 //! homogeneous embedding: it starts the margin program at a strictly feasible point and
 //! detects no infeasibility (an infeasible load simply fails to converge).
 //!
+//! The margin program of a grasp of point contacts in space, the commonest, is solved by
+//! [`point`] instead (`closure` tries it first): the same method, with the program's shape
+//! known in advance and every block of fixed size.
+//!
 //! Nothing here decides a verdict. A program it cannot solve to its tolerance (an infeasible
 //! load, a structure it does not know) is a [`Failure`], and the caller falls back to
 //! clarabel; what it does solve is checked by the caller like any other solution.

@@ -7,8 +7,9 @@
 //! the margin σ is the only variable the cones share; the seven equality rows are G_c's
 //! row space (orthonormal, from the SVD) and the normalisation. So every block has a size
 //! known at compile time, the equality rows need not be read from a sparse program, and
-//! the reduced Newton system is a 7 × 7 positive-definite matrix bordered by a constant
-//! vector (see [`Work::newton`]). The program solved is exactly
+//! the reduced Newton system is a 7 × 7 Gram matrix bordered by a constant vector, which a
+//! reflection of the equality rows makes a unit vector: a 6 × 6 block is left to factor
+//! (see [`Work::factor`] and [`Work::newton`]). The program solved is exactly
 //! `closure::margin_program(map, rank, ρ, program::DEDICATED)`, in its variables and with
 //! its duals, so the caller reads and checks the answer as it does the parent's; a unit
 //! test compares the two programs row by row.
@@ -202,7 +203,7 @@ fn gram_add(gram: &mut [[f64; E]; E], contact: &Contact, w: &M3) {
 #[derive(Debug, Default)]
 struct Work {
     contacts: Vec<Contact>,
-    /// |Σ Pᵀ c| (c = (slack/κ, 0, 0) per contact): σ's column in the reduced system is
+    /// ±|Σ Pᵀ c| (c = (slack/κ, 0, 0) per contact): σ's column in the reduced system is
     /// γ e₇, the equality rows having been turned so (see [`Work::load`]).
     gamma: f64,
     /// The Householder vector that turned them: H = I − 2 h hᵀ / hᵀh.
