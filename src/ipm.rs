@@ -2043,8 +2043,9 @@ fn into_cones(cones: &[Cone], u: &mut [f64]) {
     }
 }
 
-/// The step's fraction of the way to the cones' boundary: 1 − (relative gap) once the
-/// predictor reaches `NEAR_OPTIMUM` of the way from a feasible point, else `FRACTION`
+/// The step's fraction of the way to the cones' boundary: max(1 − relative gap,
+/// `FRACTION`) once the predictor reaches `NEAR_OPTIMUM` of the way from a feasible point,
+/// else `FRACTION`
 /// (README, "Choices": the dedicated solver).
 fn step_fraction(alpha_a: f64, feasible: bool, rel_gap: f64) -> f64 {
     if alpha_a > NEAR_OPTIMUM && feasible {

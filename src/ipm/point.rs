@@ -175,6 +175,16 @@ fn max_step(u: &[V3], du: &[V3], dv: &[V3], cap: f64) -> f64 {
     alpha
 }
 
+/// max(a, b), NaN if either is (`f64::max` drops a NaN).
+#[inline(always)]
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
 /// max |v|, NaN if any entry is (so that a lost iterate is seen).
 fn norm_inf(v: &[V3]) -> f64 {
     v.iter()
@@ -267,9 +277,14 @@ impl Rhs {
     }
 }
 
-/// `v` as k zeros, keeping its allocation.
+/// `v` as k zeros, keeping its allocation unless it is from a much larger grasp (so that
+/// one huge file does not leave its memory held by every later solve, as the parent's
+/// `refit`).
 fn fit(v: &mut Vec<V3>, k: usize) {
     v.clear();
+    if v.capacity() > 4 * k.max(1024) {
+        v.shrink_to(k);
+    }
     v.resize(k, [0.0; 3]);
 }
 
@@ -372,6 +387,10 @@ impl Work {
         self.b = Rows::from(b);
         self.h = h;
         self.gamma = gamma;
+        if self.w.capacity() > 4 * k.max(1024) {
+            self.w.shrink_to(k);
+            self.contacts.shrink_to(k);
+        }
         self.w.resize(k, [[0.0; 3]; 3]);
         self.chol = None;
         Some(())
@@ -408,11 +427,12 @@ impl Work {
     }
 
     /// The reduced system [S γe₇; γe₇ᵀ 0] from S's upper triangle (`gram`, see
-    /// [`gram_add`]), factored; false if it is singular. Near the optimum S alone is nearly
-    /// singular, along the direction the border fixes; the system is nonsingular exactly
+    /// [`gram_add`]), factored; false if it is singular. The system is nonsingular exactly
     /// when S is positive definite on the border's complement, here S's leading 6 × 6
-    /// block, which is factored by Cholesky. The last row and column then give dy₇ and dσ
-    /// directly.
+    /// block, which is factored by Cholesky; the last row and column then give dy₇ and dσ
+    /// directly. (A first version factored all of S by Cholesky and eliminated the border
+    /// after: near the optimum, at a relative gap of about 1e-9, that factorisation failed
+    /// on files of the batch benchmark, which then kept an iterate 7e-10 off.)
     fn factor(&mut self, gram: &[[f64; E]; E]) -> bool {
         if !gram.iter().flatten().all(|v| v.is_finite()) {
             return false;
@@ -598,7 +618,10 @@ fn solve(
     let mut needed = 0.0_f64;
     for (u, contact) in s.iter().zip(&work.contacts) {
         let depth = u[0] - (u[1] * u[1] + u[2] * u[2]).sqrt();
-        needed = needed.max((1.0 - depth) / contact.c);
+        needed = nan_max(needed, (1.0 - depth) / contact.c);
+    }
+    if !needed.is_finite() {
+        return Err(fail("no finite start", 0));
     }
     let mut lower = 0.0;
     if needed > 0.0 {
@@ -609,6 +632,7 @@ fn solve(
             }
             lower *= 2.0;
         }
+        lower = lower.max(needed);
     }
     sigma -= lower;
     for (u, contact) in s.iter_mut().zip(&work.contacts) {
@@ -678,8 +702,11 @@ fn solve(
         }
         let pcost = -sigma;
         let dcost = -b.dot(&y);
-        let pres = ry.amax().max(norm_inf(rz)) / scale_p;
-        let dres = norm_inf(rx).max(rsigma.abs()) / scale_d;
+        // (ry of the program's own rows, as the parent measures it: H ry.)
+        let (h, f) = turned;
+        let own_ry = ry - h * (f * h.dot(&ry));
+        let pres = own_ry.iter().fold(norm_inf(rz), |m, v| nan_max(m, v.abs())) / scale_p;
+        let dres = nan_max(norm_inf(rx), rsigma.abs()) / scale_d;
         let gap_abs = (pcost - dcost).abs().max(gap);
         let rel_gap = gap_abs / (1.0 + pcost.abs().min(dcost.abs()));
         let own = gap_abs / pcost.abs().max(dcost.abs());
@@ -709,7 +736,8 @@ fn solve(
                 return give_up!("stalled", it);
             }
         }
-        if norm_inf(x).max(norm_inf(z)).max(y.amax()).max(sigma.abs()) > 1e12 {
+        let size = nan_max(nan_max(norm_inf(x), norm_inf(z)), y.amax().max(sigma.abs()));
+        if size.is_nan() || size > 1e12 {
             return give_up!("diverging", it);
         }
         if let Err(why) = work.scale(s, z, lambda) {
