@@ -128,8 +128,13 @@ fn parts(c: &mut Criterion) {
 fn loads(c: &mut Criterion) {
     let settings = Settings::default();
     let mut g = c.benchmark_group("load");
-    for k in [4, 16, 64, 256] {
-        let text = sphere_grasp(k, "soft-finger");
+    // Soft fingers (the general dedicated solver), and point contacts (`ipm::point`'s load
+    // solver): `least_grip*` and `least_grip_point*`.
+    for (kind, suffix, k) in [4, 16, 64, 256]
+        .into_iter()
+        .flat_map(|k| [("soft-finger", "", k), ("point-with-friction", "_point", k)])
+    {
+        let text = sphere_grasp(k, kind);
         let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
         let map = GraspMap::new(&grasp).unwrap();
         let r = rank(&map, &settings);
@@ -143,7 +148,7 @@ fn loads(c: &mut Criterion) {
         // A force-closure grasp, no limits: as `grasp analyze` does it (the dedicated solver
         // first, at any size), and clarabel alone.
         for (name, feasible) in [("least_grip", true), ("least_grip_clarabel", false)] {
-            g.bench_function(BenchmarkId::new(name, k), |b| {
+            g.bench_function(BenchmarkId::new(format!("{name}{suffix}"), k), |b| {
                 b.iter(|| {
                     grasp::loads::least_grip(
                         &map,

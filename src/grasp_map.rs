@@ -532,6 +532,15 @@ impl Svd {
     /// V_rᵀ x = S_r⁻¹ U_rᵀ rhs (rows are the columns of V_r). `None` when `rhs` is off A's
     /// range there (to 1e-9 relative): then no x satisfies A x = rhs.
     pub fn row_form(&self, rhs: &[f64], rank: usize) -> Option<(Vec<Vec<f64>>, Vec<f64>)> {
+        let b = self.row_rhs(rhs, rank)?;
+        let rows = (0..rank)
+            .map(|j| (0..self.m).map(|k| self.v[(k, j)]).collect())
+            .collect();
+        Some((rows, b))
+    }
+
+    /// The right-hand side of [`Svd::row_form`] alone, S_r⁻¹ U_rᵀ rhs (`None` as there).
+    pub fn row_rhs(&self, rhs: &[f64], rank: usize) -> Option<Vec<f64>> {
         let p = self.u.nrows();
         let mut residual = rhs.to_vec();
         let mut b = Vec::with_capacity(rank);
@@ -545,10 +554,7 @@ impl Svd {
         if vector::norm(&residual) > 1e-9 * vector::norm(rhs) {
             return None;
         }
-        let rows = (0..rank)
-            .map(|j| (0..self.m).map(|k| self.v[(k, j)]).collect())
-            .collect();
-        Some((rows, b))
+        Some(b)
     }
 
     /// Entry `column` of row `j` of [`Svd::row_form`]'s rows (V_r's column j).

@@ -10,7 +10,7 @@ use crate::certificate;
 use crate::error::{Program as Which, SolverError};
 use crate::grasp_map::{GraspMap, Rank};
 use crate::model::{Grasp, Load};
-use crate::program::{Formulation, Variables};
+use crate::program::{Formulation, Variables, DEDICATED};
 use crate::settings::Settings;
 use crate::socp::{Attempt, Failure, Program, Status};
 use crate::vector;
@@ -176,20 +176,38 @@ pub fn least_grip(
     // clarabel alone.
     let stages = crate::program::stages_for(&settings.solver)
         .filter(|(_, a)| feasible || *a != Attempt::Dedicated);
+    // Grasps of point contacts without limits go to their own solver in the dedicated
+    // stage (`ipm::point`: the same program, no program built).
+    let unlimited = limits.iter().all(Option::is_none);
     for (formulation, attempt) in stages {
-        if !built.iter().any(|(f, _)| *f == formulation) {
-            let Some(b) = build(formulation) else {
-                return Ok(None);
-            };
-            built.push((formulation, b));
-        }
-        let (vars, prog) = &built
-            .iter()
-            .find(|(f, _)| *f == formulation)
-            .expect("built above")
-            .1;
-        let sol = match prog.solve_with(&settings.solver, attempt) {
-            Ok(sol) => sol,
+        let point = (attempt == Attempt::Dedicated && formulation == DEDICATED && unlimited)
+            .then(|| crate::ipm::point::load(map, rank, &unit, &settings.solver))
+            .flatten();
+        let solved = match point {
+            Some(solved) => solved.map(|sol| {
+                let raw = Variables::new(map, rank, formulation).forces(&sol.x[..m]);
+                (sol, raw)
+            }),
+            None => {
+                if !built.iter().any(|(f, _)| *f == formulation) {
+                    let Some(b) = build(formulation) else {
+                        return Ok(None);
+                    };
+                    built.push((formulation, b));
+                }
+                let (vars, prog) = &built
+                    .iter()
+                    .find(|(f, _)| *f == formulation)
+                    .expect("built above")
+                    .1;
+                prog.solve_with(&settings.solver, attempt).map(|sol| {
+                    let raw = vars.forces(&sol.x[..m]);
+                    (sol, raw)
+                })
+            }
+        };
+        let (sol, raw) = match solved {
+            Ok(solved) => solved,
             Err(f) => {
                 problem = f;
                 continue;
@@ -200,7 +218,7 @@ pub fn least_grip(
         }
         // The balance residual removed (least-norm), or the solution as it is: the
         // correction can push a near-degenerate grasp's forces off a cone it touched.
-        let raw = &vars.forces(&sol.x[..m])[..];
+        let raw = &raw[..];
         let r: Vec<f64> = (0..p)
             .map(|row| (0..m).map(|j| map.g_c[(row, j)] * raw[j]).sum::<f64>() + unit[row])
             .collect();

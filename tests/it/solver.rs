@@ -237,6 +237,80 @@ fn the_point_contact_solver_agrees_with_the_references() {
     assert!(solved * 100 >= total * 90, "{solved}/{total}");
 }
 
+/// The point-contact solver's load program (`grasp::ipm::point::load`, which `loads` tries
+/// first for point-contact grasps without limits) on random grasps of 3–128 contacts, μ
+/// from 4e-4 to 7 and mixed, under loads in several directions: every peak within 1e-9
+/// (relative) of clarabel's at 1e-12, and of the general dedicated solver's on the same
+/// program; it never solves a load the reference finds cannot be held.
+#[test]
+fn the_point_contact_load_solver_agrees_with_the_references() {
+    let settings = Settings::default();
+    let solver = SolverSettings::default();
+    let mut rng = XorShift::new(20261222);
+    let (mut solved, mut feasible, mut infeasible) = (0, 0, 0);
+    let (mut worst_ref, mut worst_general): (f64, f64) = (0.0, 0.0);
+    for k in [3, 4, 4, 5, 6, 8, 12, 16, 32, 64, 128] {
+        for variant in 0..4 {
+            let mut cs = random_contacts(&mut rng, k, &[1]);
+            for (i, c) in cs.iter_mut().enumerate() {
+                c.mu *= match variant {
+                    1 => 1e-3,
+                    2 => 10.0,
+                    3 if i % 2 == 0 => 1e-3,
+                    3 => 10.0,
+                    _ => 1.0,
+                };
+            }
+            let text = toml(&cs, "", false);
+            let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
+            let map = GraspMap::new(&grasp).unwrap();
+            let r = rank(&map, &settings);
+            let m = map.columns();
+            let wrenches = [
+                [0.0, 0.0, -9.81, 0.0, 0.0, 0.0],
+                [1.0, -2.0, 0.5, 0.3, 0.1, -0.2],
+                [0.0, 0.0, 0.0, 0.2, -0.1, 1.0],
+            ];
+            for wrench in wrenches {
+                let w = map.intrinsic_wrench(&wrench, None);
+                let unit: Vec<f64> = w.iter().map(|x| x / w.norm()).collect();
+                let Some(ours) = grasp::ipm::point::load(&map, &r, &unit, &solver) else {
+                    assert!(r.rank < 6, "a full-rank point-contact grasp is its shape");
+                    continue;
+                };
+                let none = vec![None; k];
+                let (_, plain) =
+                    load_program(&map, &r, &unit, &none, 1.0, Formulation::PLAIN).unwrap();
+                let Some(tight) = reference(&plain, m) else {
+                    // Not held (or the reference cannot tell): never "solved".
+                    assert!(ours.is_err(), "k {k}, variant {variant}: solved\n{text}");
+                    infeasible += 1;
+                    continue;
+                };
+                feasible += 1;
+                let Ok(ours) = ours else {
+                    continue;
+                };
+                solved += 1;
+                assert_eq!(ours.status, Status::Solved);
+                worst_ref = worst_ref.max((ours.x[m] - tight).abs() / tight);
+                let (_, dedicated) = load_program(&map, &r, &unit, &none, 1.0, DEDICATED).unwrap();
+                if let Ok(general) = dedicated.solve_with(&solver, Attempt::Dedicated) {
+                    worst_general = worst_general.max((ours.x[m] - general.x[m]).abs() / tight);
+                }
+            }
+        }
+    }
+    eprintln!(
+        "point-contact loads: {solved}/{feasible} held solved, {infeasible} not held; off the \
+         1e-12 reference {worst_ref:e}, off the general solver {worst_general:e}"
+    );
+    assert!(feasible >= 60 && infeasible >= 5, "{feasible} {infeasible}");
+    assert!(worst_ref <= 1e-9, "{worst_ref:e}");
+    assert!(worst_general <= 1e-9, "{worst_general:e}");
+    assert!(solved * 100 >= feasible * 90, "{solved}/{feasible}");
+}
+
 /// The load program (theory §6) on the dedicated solver and on clarabel: the same least
 /// peak normal force for gravity and a twist on random grasps, and the dedicated solver
 /// never "solves" one clarabel finds infeasible. (Loads go to clarabel first; the dedicated
