@@ -19,6 +19,7 @@
 //! load, a structure it does not know) is a [`Failure`], and the caller falls back to
 //! clarabel; what it does solve is checked by the caller like any other solution.
 
+mod fixed;
 pub mod point;
 
 use crate::settings::SolverSettings;
