@@ -413,8 +413,8 @@ fn internal_force(map: &GraspMap, f: &[f64], snap: f64) -> Vec<f64> {
     map.intrinsic_force_to_file(&f)
 }
 
-/// One stage's margin program (weight ρ): on the point-contact solver where it applies
-/// ([`point_margin`]), else the stage's [`Program`], built once per key of `programs`.
+/// One stage's margin program (weight ρ): on a fixed-size solver where one applies
+/// ([`fixed_margin`]), else the stage's [`Program`], built once per key of `programs`.
 fn solve_stage<K: PartialEq>(
     map: &GraspMap,
     rank: &Rank,
@@ -423,7 +423,7 @@ fn solve_stage<K: PartialEq>(
     settings: &Settings,
     (programs, key): (&mut Vec<(K, Program)>, K),
 ) -> Result<Optimum, Failure> {
-    if let Some(m) = point_margin(map, rank, rho, stage, settings) {
+    if let Some(m) = fixed_margin(map, rank, rho, stage, settings) {
         return Ok(m);
     }
     let (formulation, attempt) = stage;
@@ -450,10 +450,11 @@ fn solve_margin(
 }
 
 /// The dedicated stage's margin program (`margin_program(map, rank, ρ, DEDICATED)`) on the
-/// solver for grasps of point contacts ([`crate::ipm::point`]), which needs no
-/// [`Program`] built: `None` for any other stage or grasp, or if it does not converge (the
-/// stage's program then goes to the general dedicated solver).
-fn point_margin(
+/// solver for grasps of point contacts ([`crate::ipm::point`]) or of soft fingers
+/// ([`crate::ipm::soft`]), which needs no [`Program`] built: `None` for any other stage or
+/// grasp, or if it does not converge (the stage's program then goes to the general
+/// dedicated solver).
+fn fixed_margin(
     map: &GraspMap,
     rank: &Rank,
     rho: f64,
@@ -463,7 +464,9 @@ fn point_margin(
     if attempt != Attempt::Dedicated || formulation != program::DEDICATED {
         return None;
     }
-    let sol = crate::ipm::point::margin(map, rank, 1.0 / rho.max(1.0), &settings.solver)?.ok()?;
+    let sol = crate::ipm::point::margin(map, rank, 1.0 / rho.max(1.0), &settings.solver)
+        .or_else(|| crate::ipm::soft::margin(map, rank, rho, &settings.solver))?
+        .ok()?;
     Some(optimum(map, rank, formulation, sol))
 }
 

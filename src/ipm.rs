@@ -21,6 +21,7 @@
 
 mod fixed;
 pub mod point;
+pub mod soft;
 
 use crate::settings::SolverSettings;
 use crate::socp::{Failure, Program, Solution, Status};

@@ -176,14 +176,17 @@ pub fn least_grip(
     // clarabel alone.
     let stages = crate::program::stages_for(&settings.solver)
         .filter(|(_, a)| feasible || *a != Attempt::Dedicated);
-    // Grasps of point contacts without limits go to their own solver in the dedicated
-    // stage (`ipm::point`: the same program, no program built).
+    // Grasps of point contacts or of soft fingers without limits go to their own solver in
+    // the dedicated stage (`ipm::point`, `ipm::soft`: the same program, no program built).
     let unlimited = limits.iter().all(Option::is_none);
     for (formulation, attempt) in stages {
-        let point = (attempt == Attempt::Dedicated && formulation == DEDICATED && unlimited)
-            .then(|| crate::ipm::point::load(map, rank, &unit, &settings.solver))
+        let fixed = (attempt == Attempt::Dedicated && formulation == DEDICATED && unlimited)
+            .then(|| {
+                crate::ipm::point::load(map, rank, &unit, &settings.solver)
+                    .or_else(|| crate::ipm::soft::load(map, rank, &unit, &settings.solver))
+            })
             .flatten();
-        let solved = match point {
+        let solved = match fixed {
             Some(solved) => solved.map(|sol| {
                 let raw = Variables::new(map, rank, formulation).forces(&sol.x[..m]);
                 (sol, raw)

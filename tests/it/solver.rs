@@ -169,66 +169,88 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     assert!(solved * 100 >= total * 97, "{solved}/{total}");
 }
 
-/// The solver for grasps of point contacts (`grasp::ipm::point`, which `closure` tries
-/// first for them) on random point-contact grasps of 3–256 contacts, with friction from
-/// 4e-4 to 7 and mixed: every margin within 1e-9 of clarabel's at 1e-12, and of the general
-/// dedicated solver's on the same program; where it does not converge, neither does that.
-#[test]
-fn the_point_contact_solver_agrees_with_the_references() {
+/// A fixed-size solver's margin program (`grasp::ipm::point` or `grasp::ipm::soft`, for
+/// grasps of one contact kind), at the torsion weight ρ given.
+type Fixed = fn(
+    &GraspMap,
+    &grasp::grasp_map::Rank,
+    f64,
+    &SolverSettings,
+) -> Option<Result<grasp::socp::Solution, grasp::socp::Failure>>;
+
+/// A fixed-size solver's load program, for the unit load given.
+type FixedLoad = fn(
+    &GraspMap,
+    &grasp::grasp_map::Rank,
+    &[f64],
+    &SolverSettings,
+) -> Option<Result<grasp::socp::Solution, grasp::socp::Failure>>;
+
+/// A fixed-size solver's margin (`solve(map, rank, ρ)`), which `closure` tries first for
+/// grasps of one contact kind (`kind`, as `random_contacts` has it), on random grasps of
+/// 3–256 contacts with friction (and torsion) coefficients from 4e-4 to 7 and mixed, at
+/// torsion weights `rhos`: every margin within 1e-9 of clarabel's at 1e-12, and of the
+/// general dedicated solver's on the same program; where it does not converge, neither does
+/// that.
+fn fixed_margins_agree(kind: usize, rhos: &[f64], solve: Fixed, seed: u64) {
     let settings = Settings::default();
     let solver = SolverSettings::default();
-    let mut rng = XorShift::new(20261221);
+    let mut rng = XorShift::new(seed);
     let (mut solved, mut total) = (0, 0);
     let (mut worst_ref, mut worst_general): (f64, f64) = (0.0, 0.0);
     for k in [3, 4, 4, 4, 5, 6, 7, 8, 12, 16, 32, 64, 128, 256] {
         for variant in 0..4 {
-            let mut cs = random_contacts(&mut rng, k, &[1]);
+            let mut cs = random_contacts(&mut rng, k, &[kind]);
             for (i, c) in cs.iter_mut().enumerate() {
-                c.mu *= match variant {
+                let f = match variant {
                     1 => 1e-3,
                     2 => 10.0,
                     3 if i % 2 == 0 => 1e-3,
                     3 => 10.0,
                     _ => 1.0,
                 };
+                c.mu *= f;
+                c.gamma *= f;
             }
             let text = toml(&cs, "", false);
             let Some((map, r)) = solvable(&text, &settings) else {
                 continue;
             };
             let m = map.columns();
-            let Some(ours) = grasp::ipm::point::margin(&map, &r, 1.0, &solver) else {
-                assert!(r.rank < 6, "a full-rank point-contact grasp is its shape");
-                continue;
-            };
-            total += 1;
-            let (dedicated, _) = margin_program(&map, &r, 1.0, DEDICATED);
-            let general = dedicated.solve_with(&solver, Attempt::Dedicated);
-            let ours = match ours {
-                Ok(ours) => ours,
-                Err(f) => {
-                    // Where it fails, so does the general solver (clarabel then decides):
-                    // seen on grasps that are far from closure with μ ≈ 5e-4.
-                    assert!(
-                        general.is_err(),
-                        "k {k}, variant {variant}: {}\n{text}",
-                        f.status
-                    );
+            for &rho in rhos {
+                let Some(ours) = solve(&map, &r, rho, &solver) else {
+                    assert!(r.rank < 6, "a full-rank grasp of one kind is its shape");
                     continue;
+                };
+                total += 1;
+                let (dedicated, _) = margin_program(&map, &r, rho, DEDICATED);
+                let general = dedicated.solve_with(&solver, Attempt::Dedicated);
+                let ours = match ours {
+                    Ok(ours) => ours,
+                    Err(f) => {
+                        // Where it fails, so does the general solver (clarabel then
+                        // decides): seen on grasps far from closure with μ ≈ 5e-4.
+                        assert!(
+                            general.is_err(),
+                            "k {k}, variant {variant}, ρ {rho}: {}\n{text}",
+                            f.status
+                        );
+                        continue;
+                    }
+                };
+                solved += 1;
+                assert_eq!(ours.status, Status::Solved);
+                let (plain, _) = margin_program(&map, &r, rho, Formulation::PLAIN);
+                let tight = reference(&plain, m).expect("the reference solves it");
+                worst_ref = worst_ref.max((ours.x[m] - tight).abs());
+                if let Ok(general) = general {
+                    worst_general = worst_general.max((ours.x[m] - general.x[m]).abs());
                 }
-            };
-            solved += 1;
-            assert_eq!(ours.status, Status::Solved);
-            let (plain, _) = margin_program(&map, &r, 1.0, Formulation::PLAIN);
-            let tight = reference(&plain, m).expect("the reference solves it");
-            worst_ref = worst_ref.max((ours.x[m] - tight).abs());
-            if let Ok(general) = general {
-                worst_general = worst_general.max((ours.x[m] - general.x[m]).abs());
             }
         }
     }
     eprintln!(
-        "point contacts: {solved}/{total} solved; off the 1e-12 reference {worst_ref:e}, \
+        "kind {kind}: {solved}/{total} solved; off the 1e-12 reference {worst_ref:e}, \
          off the general solver {worst_general:e}"
     );
     assert!(total >= 40, "{total}");
@@ -237,29 +259,45 @@ fn the_point_contact_solver_agrees_with_the_references() {
     assert!(solved * 100 >= total * 90, "{solved}/{total}");
 }
 
-/// The point-contact solver's load program (`grasp::ipm::point::load`, which `loads` tries
-/// first for point-contact grasps without limits) on random grasps of 3–128 contacts, μ
-/// from 4e-4 to 7 and mixed, under loads in several directions: every peak within 1e-9
-/// (relative) of clarabel's at 1e-12, and of the general dedicated solver's on the same
-/// program; it never solves a load the reference finds cannot be held.
 #[test]
-fn the_point_contact_load_solver_agrees_with_the_references() {
+fn the_point_contact_solver_agrees_with_the_references() {
+    fixed_margins_agree(
+        1,
+        &[1.0],
+        |map, r, rho, s| grasp::ipm::point::margin(map, r, 1.0 / rho.max(1.0), s),
+        20261221,
+    );
+}
+
+#[test]
+fn the_soft_finger_solver_agrees_with_the_references() {
+    fixed_margins_agree(2, &[1.0, 3.5], grasp::ipm::soft::margin, 20261223);
+}
+
+/// A fixed-size solver's load program (`grasp::ipm::point::load` or `grasp::ipm::soft::load`,
+/// which `loads` tries first for grasps of one contact kind without limits) on random grasps
+/// of 3–128 contacts, friction from 4e-4 to 7 and mixed, under loads in several directions:
+/// every peak within 1e-9 (relative) of clarabel's at 1e-12, and of the general dedicated
+/// solver's on the same program; it never solves a load the reference finds cannot be held.
+fn fixed_loads_agree(kind: usize, solve: FixedLoad, seed: u64) {
     let settings = Settings::default();
     let solver = SolverSettings::default();
-    let mut rng = XorShift::new(20261222);
+    let mut rng = XorShift::new(seed);
     let (mut solved, mut feasible, mut infeasible) = (0, 0, 0);
     let (mut worst_ref, mut worst_general): (f64, f64) = (0.0, 0.0);
     for k in [3, 4, 4, 5, 6, 8, 12, 16, 32, 64, 128] {
         for variant in 0..4 {
-            let mut cs = random_contacts(&mut rng, k, &[1]);
+            let mut cs = random_contacts(&mut rng, k, &[kind]);
             for (i, c) in cs.iter_mut().enumerate() {
-                c.mu *= match variant {
+                let f = match variant {
                     1 => 1e-3,
                     2 => 10.0,
                     3 if i % 2 == 0 => 1e-3,
                     3 => 10.0,
                     _ => 1.0,
                 };
+                c.mu *= f;
+                c.gamma *= f;
             }
             let text = toml(&cs, "", false);
             let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
@@ -274,7 +312,7 @@ fn the_point_contact_load_solver_agrees_with_the_references() {
             for wrench in wrenches {
                 let w = map.intrinsic_wrench(&wrench, None);
                 let unit: Vec<f64> = w.iter().map(|x| x / w.norm()).collect();
-                let Some(ours) = grasp::ipm::point::load(&map, &r, &unit, &solver) else {
+                let Some(ours) = solve(&map, &r, &unit, &solver) else {
                     assert!(r.rank < 6, "a full-rank point-contact grasp is its shape");
                     continue;
                 };
@@ -302,13 +340,23 @@ fn the_point_contact_load_solver_agrees_with_the_references() {
         }
     }
     eprintln!(
-        "point-contact loads: {solved}/{feasible} held solved, {infeasible} not held; off the \
+        "kind {kind} loads: {solved}/{feasible} held solved, {infeasible} not held; off the \
          1e-12 reference {worst_ref:e}, off the general solver {worst_general:e}"
     );
     assert!(feasible >= 60 && infeasible >= 5, "{feasible} {infeasible}");
     assert!(worst_ref <= 1e-9, "{worst_ref:e}");
     assert!(worst_general <= 1e-9, "{worst_general:e}");
     assert!(solved * 100 >= feasible * 90, "{solved}/{feasible}");
+}
+
+#[test]
+fn the_point_contact_load_solver_agrees_with_the_references() {
+    fixed_loads_agree(1, grasp::ipm::point::load, 20261222);
+}
+
+#[test]
+fn the_soft_finger_load_solver_agrees_with_the_references() {
+    fixed_loads_agree(2, grasp::ipm::soft::load, 20261224);
 }
 
 /// The load program (theory §6) on the dedicated solver and on clarabel: the same least
