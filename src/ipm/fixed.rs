@@ -272,6 +272,36 @@ pub(super) fn leading_cholesky<const E: usize>(gram: &[[f64; E]; E]) -> Option<C
     Inner::from_fn(|a, b| gram[a.min(b)][a.max(b)]).cholesky()
 }
 
+/// Every contact's scaling at (s, z) into `w`, and λ = W z; `Err` if a point has left the
+/// cones.
+pub(super) fn scale_all<const R: usize>(
+    w: &mut [Nt<R>],
+    s: &[[f64; R]],
+    z: &[[f64; R]],
+    lambda: &mut [[f64; R]],
+) -> Result<(), &'static str> {
+    for (w, ((s, z), l)) in w.iter_mut().zip(s.iter().zip(z).zip(lambda)) {
+        let Some((at, wz)) = Nt::at(s, z) else {
+            return Err("left the cones");
+        };
+        *w = at;
+        *l = wz;
+    }
+    Ok(())
+}
+
+/// `f` on this thread's kept work for a shape (a batch solves thousands of programs of
+/// one size), or on fresh work if it is in use (a solve inside a solve).
+pub(super) fn with_work<W: Default, T>(
+    key: &'static std::thread::LocalKey<std::cell::RefCell<W>>,
+    f: impl FnOnce(&mut W) -> T,
+) -> T {
+    key.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut work) => f(&mut work),
+        Err(_) => f(&mut W::default()),
+    })
+}
+
 /// A Newton direction: dx (per contact), d of the shared variable, dy, dz, and W dz.
 #[derive(Debug, Clone)]
 pub(super) struct Step<const E: usize, const N: usize, const R: usize> {
@@ -414,8 +444,17 @@ pub(super) trait Shape<const E: usize, const N: usize, const R: usize> {
         rx: &mut [[f64; N]],
         rz: &mut [[f64; R]],
     ) -> (SVector<f64, E>, f64, f64);
+    /// Every contact's W, as the reduced system is formed from them.
+    fn scalings(&mut self) -> &mut [Nt<R>];
+    /// Contact i's W at the factored scaling.
+    fn w(&self, i: usize) -> &Nt<R>;
+    /// The reduced system at the scalings, factored; false if it is singular.
+    fn factor(&mut self) -> bool;
     /// The reduced system at W = I, factored (the start); false if it is singular.
-    fn factor_at_identity(&mut self) -> bool;
+    fn factor_at_identity(&mut self) -> bool {
+        self.scalings().iter_mut().for_each(|w| *w = Nt::IDENTITY);
+        self.factor()
+    }
     /// W of every contact at (s, z), λ = W z, and the reduced system at that scaling,
     /// factored; `Err` says why not.
     fn scale(
@@ -423,9 +462,10 @@ pub(super) trait Shape<const E: usize, const N: usize, const R: usize> {
         s: &[[f64; R]],
         z: &[[f64; R]],
         lambda: &mut [[f64; R]],
-    ) -> Result<(), &'static str>;
-    /// Contact i's W at the factored scaling.
-    fn w(&self, i: usize) -> &Nt<R>;
+    ) -> Result<(), &'static str> {
+        scale_all(self.scalings(), s, z, lambda)?;
+        self.factor().then_some(()).ok_or("singular Newton system")
+    }
     /// The Newton system solved at the factored scaling.
     fn newton(&self, rhs: &Rhs<E, N, R>, out: &mut Step<E, N, R>);
     /// The Newton system's residual at `step` (right-hand side less the left), into `res`.

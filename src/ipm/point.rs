@@ -7,7 +7,7 @@
 //! in the load program, one non-negative row: its normal force under the peak), and one
 //! variable is shared by all the cones: the margin σ, or the peak t. The reduced Newton
 //! system is 7 × 7, of which a 6 × 6 positive-definite block is factored (see
-//! [`Margin::factor`] and [`Load::factor`]). The programs solved are exactly
+//! [`Margin::factor_gram`] and [`Load::factor`]). The programs solved are exactly
 //! `closure::margin_program(map, rank, ρ, program::DEDICATED)` and
 //! `loads::load_program(map, rank, unit, no limits, _, program::DEDICATED)`, in their
 //! variables and with their duals, so the callers read and check the answers as they do the
@@ -15,7 +15,7 @@
 
 use super::fixed::{
     dot, dot3, gram_add, head, leading_cholesky, mul3, nan_max, power_of_two_above, solve, sub,
-    Chol, InnerRows, Nt, Rhs, Shape, Step, Vectors, M3, P, V3,
+    with_work, Chol, InnerRows, Nt, Rhs, Shape, Step, Vectors, M3, P, V3,
 };
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
@@ -177,7 +177,7 @@ impl Margin {
         // Turn the equality rows by the reflection H with H g = γ e₇ (rows H A, right-hand
         // side H b, duals H y): the program is the same, and σ's column of the reduced
         // system is then the last unit vector, which leaves a positive-definite 6 × 6 block
-        // to factor (see [`Margin::factor`]).
+        // to factor (see [`Margin::factor_gram`]).
         let norm = g.norm();
         if !(norm > 0.0 && norm.is_finite()) {
             return None;
@@ -217,7 +217,7 @@ impl Margin {
     /// directly. (A first version factored all of S by Cholesky and eliminated the border
     /// after: near the optimum, at a relative gap of about 1e-9, that factorisation failed
     /// on files of the batch benchmark, which then kept an iterate 7e-10 off.)
-    fn factor(&mut self, gram: &[[f64; MARGIN_ROWS]; MARGIN_ROWS]) -> bool {
+    fn factor_gram(&mut self, gram: &[[f64; MARGIN_ROWS]; MARGIN_ROWS]) -> bool {
         self.last = SVector::from_fn(|a, _| gram[a][P]);
         self.chol = leading_cholesky(gram);
         self.chol.is_some()
@@ -271,33 +271,20 @@ impl Shape<MARGIN_ROWS, 3, MARGIN_CONE> for Margin {
         (ry, rsigma, gap)
     }
 
-    fn factor_at_identity(&mut self) -> bool {
-        let mut gram = [[0.0; MARGIN_ROWS]; MARGIN_ROWS];
-        for (contact, w) in self.contacts.iter().zip(self.w.iter_mut()) {
-            *w = Nt::IDENTITY;
-            gram_add(&mut gram, &w_times_p(&w.m, &contact.p));
-        }
-        self.factor(&gram)
-    }
-
-    fn scale(&mut self, s: &[V3], z: &[V3], lambda: &mut [V3]) -> Result<(), &'static str> {
-        let mut gram = [[0.0; MARGIN_ROWS]; MARGIN_ROWS];
-        let blocks = self.contacts.iter().zip(self.w.iter_mut());
-        for ((contact, w), ((s, z), l)) in blocks.zip(s.iter().zip(z).zip(lambda)) {
-            let Some((at, wz)) = Nt::at(s, z) else {
-                return Err("left the cones");
-            };
-            *w = at;
-            *l = wz;
-            gram_add(&mut gram, &w_times_p(&w.m, &contact.p));
-        }
-        self.factor(&gram)
-            .then_some(())
-            .ok_or("singular Newton system")
+    fn scalings(&mut self) -> &mut [Nt<MARGIN_CONE>] {
+        &mut self.w
     }
 
     fn w(&self, i: usize) -> &Nt<MARGIN_CONE> {
         &self.w[i]
+    }
+
+    fn factor(&mut self) -> bool {
+        let mut gram = [[0.0; MARGIN_ROWS]; MARGIN_ROWS];
+        for (contact, w) in self.contacts.iter().zip(&self.w) {
+            gram_add(&mut gram, &w_times_p(&w.m, &contact.p));
+        }
+        self.factor_gram(&gram)
     }
 
     /// A contact's rows give dz = P dy − D⁻ᵀ bx and dx = D⁻¹ (c dσ − W² dz − bz), so what
@@ -436,60 +423,6 @@ impl Load {
         Some(())
     }
 
-    /// The reduced system at the scalings in `self.w`. A contact's rows leave its peak
-    /// row's dual dz_p = (ρ − eᵀ W P dy − dt) / β (see [`Load::newton`]), and then
-    ///
-    /// ```text
-    /// [ S   −g ] [dy]   [r₁]      S = Σ (W P)ᵀ (I − e eᵀ/β) (W P),
-    /// [ gᵀ   h ] [dt] = [r₂],     g = Σ (W P)ᵀ e / β,  h = Σ 1/β,
-    /// ```
-    ///
-    /// solved for dy by a Cholesky factor of S + g gᵀ / h (dt eliminated first; S alone
-    /// becomes singular near the optimum on grasps where the bordered system is not), then
-    /// dt = (r₂ − gᵀ dy) / h. That matrix is a Gram matrix, of the rows L W P of every
-    /// contact and g / √h: I − e eᵀ/β = L², L = I − θ ê êᵀ with 1 − θ = ω/√β, so nothing
-    /// is formed as the difference of two Gram matrices (the row under the peak of the
-    /// contact that sets it has ω → 0 at the optimum, and I − e eᵀ/β is then nearly
-    /// singular).
-    fn factor(&mut self) -> bool {
-        let mut gram = [[0.0; P]; P];
-        let mut g = InnerRows::zeros();
-        let mut h = 0.0;
-        for ((contact, w), peak) in self.contacts.iter().zip(&self.w).zip(&mut self.peak) {
-            let wp = w_times_p(&w.m, &contact.p);
-            let e = [w.m[0][0], w.m[1][0], w.m[2][0]].map(|v| v * contact.a_inv);
-            let omega = w.lp[3];
-            let ee = dot3(&e, &e);
-            let beta = ee + omega * omega;
-            let inv_beta = 1.0 / beta;
-            *peak = (e, inv_beta);
-            // θ = 1 − ω/√β = (‖e‖²/β) / (1 + ω/√β), without the cancellation.
-            let root = omega * inv_beta.sqrt();
-            let theta = ee * inv_beta / (1.0 + root);
-            let norm = ee.sqrt();
-            let unit = e.map(|v| v / norm);
-            let along: [f64; P] = std::array::from_fn(|a| {
-                unit[0] * wp[0][a] + unit[1] * wp[1][a] + unit[2] * wp[2][a]
-            });
-            let lwp: [[f64; P]; 3] = std::array::from_fn(|j| {
-                std::array::from_fn(|a| wp[j][a] - theta * unit[j] * along[a])
-            });
-            gram_add(&mut gram, &lwp);
-            for a in 0..P {
-                g[a] += (wp[0][a] * e[0] + wp[1][a] * e[1] + wp[2][a] * e[2]) * inv_beta;
-            }
-            h += inv_beta;
-        }
-        // The peak's own term, g gᵀ / h, as one more row of the Gram factor.
-        let root = h.sqrt();
-        let row: [f64; P] = std::array::from_fn(|a| g[a] / root);
-        gram_add(&mut gram, &[row, [0.0; P], [0.0; P]]);
-        self.g = g;
-        self.h = h;
-        self.chol = leading_cholesky(&gram);
-        self.chol.is_some() && h.is_finite() && h > 0.0
-    }
-
     /// ρ of a contact's elimination (see [`Load::newton`]) and u = D⁻ᵀ bx, W u.
     #[inline(always)]
     fn rho(
@@ -555,29 +488,66 @@ impl Shape<P, 3, LOAD_CONE> for Load {
         (ry, rt, gap)
     }
 
-    fn factor_at_identity(&mut self) -> bool {
-        self.w.iter_mut().for_each(|w| *w = Nt::IDENTITY);
-        self.factor()
-    }
-
-    fn scale(
-        &mut self,
-        s: &[[f64; LOAD_CONE]],
-        z: &[[f64; LOAD_CONE]],
-        lambda: &mut [[f64; LOAD_CONE]],
-    ) -> Result<(), &'static str> {
-        for (w, ((s, z), l)) in self.w.iter_mut().zip(s.iter().zip(z).zip(lambda)) {
-            let Some((at, wz)) = Nt::at(s, z) else {
-                return Err("left the cones");
-            };
-            *w = at;
-            *l = wz;
-        }
-        self.factor().then_some(()).ok_or("singular Newton system")
+    fn scalings(&mut self) -> &mut [Nt<LOAD_CONE>] {
+        &mut self.w
     }
 
     fn w(&self, i: usize) -> &Nt<LOAD_CONE> {
         &self.w[i]
+    }
+
+    /// The reduced system at the scalings in `self.w`. A contact's rows leave its peak
+    /// row's dual dz_p = (ρ − eᵀ W P dy − dt) / β (see [`Load::newton`]), and then
+    ///
+    /// ```text
+    /// [ S   −g ] [dy]   [r₁]      S = Σ (W P)ᵀ (I − e eᵀ/β) (W P),
+    /// [ gᵀ   h ] [dt] = [r₂],     g = Σ (W P)ᵀ e / β,  h = Σ 1/β,
+    /// ```
+    ///
+    /// solved for dy by a Cholesky factor of S + g gᵀ / h (dt eliminated first; S alone
+    /// becomes singular near the optimum on grasps where the bordered system is not), then
+    /// dt = (r₂ − gᵀ dy) / h. That matrix is a Gram matrix, of the rows L W P of every
+    /// contact and g / √h: I − e eᵀ/β = L², L = I − θ ê êᵀ with 1 − θ = ω/√β, so nothing
+    /// is formed as the difference of two Gram matrices (the row under the peak of the
+    /// contact that sets it has ω → 0 at the optimum, and I − e eᵀ/β is then nearly
+    /// singular).
+    fn factor(&mut self) -> bool {
+        let mut gram = [[0.0; P]; P];
+        let mut g = InnerRows::zeros();
+        let mut h = 0.0;
+        for ((contact, w), peak) in self.contacts.iter().zip(&self.w).zip(&mut self.peak) {
+            let wp = w_times_p(&w.m, &contact.p);
+            let e = [w.m[0][0], w.m[1][0], w.m[2][0]].map(|v| v * contact.a_inv);
+            let omega = w.lp[3];
+            let ee = dot3(&e, &e);
+            let beta = ee + omega * omega;
+            let inv_beta = 1.0 / beta;
+            *peak = (e, inv_beta);
+            // θ = 1 − ω/√β = (‖e‖²/β) / (1 + ω/√β), without the cancellation.
+            let root = omega * inv_beta.sqrt();
+            let theta = ee * inv_beta / (1.0 + root);
+            let norm = ee.sqrt();
+            let unit = e.map(|v| v / norm);
+            let along: [f64; P] = std::array::from_fn(|a| {
+                unit[0] * wp[0][a] + unit[1] * wp[1][a] + unit[2] * wp[2][a]
+            });
+            let lwp: [[f64; P]; 3] = std::array::from_fn(|j| {
+                std::array::from_fn(|a| wp[j][a] - theta * unit[j] * along[a])
+            });
+            gram_add(&mut gram, &lwp);
+            for a in 0..P {
+                g[a] += (wp[0][a] * e[0] + wp[1][a] * e[1] + wp[2][a] * e[2]) * inv_beta;
+            }
+            h += inv_beta;
+        }
+        // The peak's own term, g gᵀ / h, as one more row of the Gram factor.
+        let root = h.sqrt();
+        let row: [f64; P] = std::array::from_fn(|a| g[a] / root);
+        gram_add(&mut gram, &[row, [0.0; P], [0.0; P]]);
+        self.g = g;
+        self.h = h;
+        self.chol = leading_cholesky(&gram);
+        self.chol.is_some() && h.is_finite() && h > 0.0
     }
 
     /// A contact's variable rows give dz_c = P dy + (dz_p / a) e₀ − u (its cone's rows;
@@ -713,10 +683,7 @@ pub fn margin(
         work.load(map, rank, slack)?;
         Some(solve(work, vectors, settings))
     };
-    MARGIN.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut both) => run(&mut both),
-        Err(_) => run(&mut Default::default()),
-    })
+    with_work(&MARGIN, run)
 }
 
 /// Solve `loads::load_program(map, rank, unit, no limits, _, DEDICATED)` for the unit load
@@ -736,10 +703,7 @@ pub fn load(
         work.load(map, rank, unit)?;
         Some(solve(work, vectors, settings))
     };
-    LOAD.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut both) => run(&mut both),
-        Err(_) => run(&mut Default::default()),
-    })
+    with_work(&LOAD, run)
 }
 
 #[cfg(test)]

@@ -19,7 +19,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::fixed::{
-    dot, gram_add, mul3, nan_max, power_of_two_above, solve, Nt, Rhs, Shape, Step, Vectors, P,
+    dot, gram_add, mul3, nan_max, power_of_two_above, solve, with_work, Nt, Rhs, Shape, Step,
+    Vectors, P,
 };
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
@@ -376,6 +377,112 @@ impl<const E: usize, const R: usize> Soft<E, R> {
         self.bordered = None;
     }
 
+    /// ρ = −Qᵀ W_s u + K bz_s − bz_e of a contact, with u = D⁻ᵀ bx and W_s u.
+    #[inline(always)]
+    fn rho(
+        finger: &Finger<E>,
+        w: &Nt<R>,
+        scaled: &Scaled,
+        bx: &V4,
+        bz: &[f64; R],
+    ) -> ([f64; EXTRA], V4, V4) {
+        let x = Self::X;
+        let extra = finger.extra::<EXTRA>();
+        let u = finger.d_inv_t(bx);
+        let wu = w_square(w, &u);
+        let bzs = [bz[0], bz[1], bz[2], bz[3]];
+        let rho = std::array::from_fn(|j| {
+            if j < x {
+                -dot4(&scaled.q[j], &wu) + dot4(&extra[j].1, &bzs) - bz[4 + j]
+            } else {
+                0.0
+            }
+        });
+        (rho, u, wu)
+    }
+
+    fn m_times(scaled: &Scaled, v: &[f64; EXTRA]) -> [f64; EXTRA] {
+        let x = Self::X;
+        std::array::from_fn(|i| (0..x).map(|j| scaled.m_inv[i][j] * v[j]).sum())
+    }
+}
+
+impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
+    const COST: f64 = if E > P { -1.0 } else { 1.0 };
+    const NAME: &'static str = if E > P {
+        "soft fingers"
+    } else {
+        "soft fingers, load"
+    };
+    const CONTACT_ROWS: usize = MARGIN_CONE;
+
+    fn count(&self) -> usize {
+        self.fingers.len()
+    }
+
+    fn b(&self) -> SVector<f64, E> {
+        self.b
+    }
+
+    fn own(&self, v: &SVector<f64, E>) -> SVector<f64, E> {
+        *v
+    }
+
+    fn scales(&self) -> (f64, f64) {
+        (1.0 + self.b.amax(), 2.0)
+    }
+
+    fn residual(
+        &self,
+        x: &[V4],
+        shared: f64,
+        s: &[[f64; R]],
+        z: &[[f64; R]],
+        y: &SVector<f64, E>,
+        rx: &mut [V4],
+        rz: &mut [[f64; R]],
+    ) -> (SVector<f64, E>, f64, f64) {
+        let mut ry = -self.b;
+        let mut rshared = Self::COST;
+        let mut gap = 0.0;
+        let blocks = self.fingers.iter().zip(x.iter().zip(s.iter())).zip(z);
+        for (((finger, (x, s)), z), (rx, rz)) in blocks.zip(rx.iter_mut().zip(rz.iter_mut())) {
+            let extra = finger.extra::<EXTRA>();
+            let c_s = finger.c_s();
+            let py = finger.p_times(y);
+            let zs = [z[0], z[1], z[2], z[3]];
+            // Gᵀ z: −Dᵀ z_s − Fᵀ z_e on x; c_s · z_s + c_e · z_e on the shared variable.
+            let mut r = finger.d_t(&[py[0] - zs[0], py[1] - zs[1], py[2] - zs[2], py[3] - zs[3]]);
+            rshared += dot4(&c_s, &zs);
+            let dx = finger.d(x);
+            finger.pt_add(&dx, &mut ry);
+            let mut out = *rz;
+            for i in 0..ENTRIES {
+                out[i] = s[i] - dx[i] + c_s[i] * shared;
+            }
+            for j in 0..Self::X {
+                let (f, _, c_e) = extra[j];
+                for i in 0..ENTRIES {
+                    r[i] -= f[i] * z[4 + j];
+                }
+                rshared += c_e * z[4 + j];
+                out[4 + j] = s[4 + j] - dot4(&f, x) + c_e * shared;
+            }
+            *rx = r;
+            *rz = out;
+            gap += dot(s, z);
+        }
+        (ry, rshared, gap)
+    }
+
+    fn scalings(&mut self) -> &mut [Nt<R>] {
+        &mut self.w
+    }
+
+    fn w(&self, i: usize) -> &Nt<R> {
+        &self.w[i]
+    }
+
     /// The reduced system at the scalings in `self.w`. A contact's square rows give
     /// dz_s = P dy − Kᵀ dz_e − u (u = D⁻ᵀ bx) and dx = D⁻¹ (c_s dσ − W_s² dz_s − bz_s), and its
     /// eliminated rows then dz_e = M⁻¹ (Qᵀ W_s P dy + ĉ dσ + ρ), ĉ = c_e − K c_s (see
@@ -488,129 +595,6 @@ impl<const E: usize, const R: usize> Soft<E, R> {
         }
         self.bordered = Bordered::new(&gram, &g, h);
         self.bordered.is_some()
-    }
-
-    /// ρ = −Qᵀ W_s u + K bz_s − bz_e of a contact, with u = D⁻ᵀ bx and W_s u.
-    #[inline(always)]
-    fn rho(
-        finger: &Finger<E>,
-        w: &Nt<R>,
-        scaled: &Scaled,
-        bx: &V4,
-        bz: &[f64; R],
-    ) -> ([f64; EXTRA], V4, V4) {
-        let x = Self::X;
-        let extra = finger.extra::<EXTRA>();
-        let u = finger.d_inv_t(bx);
-        let wu = w_square(w, &u);
-        let bzs = [bz[0], bz[1], bz[2], bz[3]];
-        let rho = std::array::from_fn(|j| {
-            if j < x {
-                -dot4(&scaled.q[j], &wu) + dot4(&extra[j].1, &bzs) - bz[4 + j]
-            } else {
-                0.0
-            }
-        });
-        (rho, u, wu)
-    }
-
-    fn m_times(scaled: &Scaled, v: &[f64; EXTRA]) -> [f64; EXTRA] {
-        let x = Self::X;
-        std::array::from_fn(|i| (0..x).map(|j| scaled.m_inv[i][j] * v[j]).sum())
-    }
-}
-
-impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
-    const COST: f64 = if E > P { -1.0 } else { 1.0 };
-    const NAME: &'static str = if E > P {
-        "soft fingers"
-    } else {
-        "soft fingers, load"
-    };
-    const CONTACT_ROWS: usize = MARGIN_CONE;
-
-    fn count(&self) -> usize {
-        self.fingers.len()
-    }
-
-    fn b(&self) -> SVector<f64, E> {
-        self.b
-    }
-
-    fn own(&self, v: &SVector<f64, E>) -> SVector<f64, E> {
-        *v
-    }
-
-    fn scales(&self) -> (f64, f64) {
-        (1.0 + self.b.amax(), 2.0)
-    }
-
-    fn residual(
-        &self,
-        x: &[V4],
-        shared: f64,
-        s: &[[f64; R]],
-        z: &[[f64; R]],
-        y: &SVector<f64, E>,
-        rx: &mut [V4],
-        rz: &mut [[f64; R]],
-    ) -> (SVector<f64, E>, f64, f64) {
-        let mut ry = -self.b;
-        let mut rshared = Self::COST;
-        let mut gap = 0.0;
-        let blocks = self.fingers.iter().zip(x.iter().zip(s.iter())).zip(z);
-        for (((finger, (x, s)), z), (rx, rz)) in blocks.zip(rx.iter_mut().zip(rz.iter_mut())) {
-            let extra = finger.extra::<EXTRA>();
-            let c_s = finger.c_s();
-            let py = finger.p_times(y);
-            let zs = [z[0], z[1], z[2], z[3]];
-            // Gᵀ z: −Dᵀ z_s − Fᵀ z_e on x; c_s · z_s + c_e · z_e on the shared variable.
-            let mut r = finger.d_t(&[py[0] - zs[0], py[1] - zs[1], py[2] - zs[2], py[3] - zs[3]]);
-            rshared += dot4(&c_s, &zs);
-            let dx = finger.d(x);
-            finger.pt_add(&dx, &mut ry);
-            let mut out = *rz;
-            for i in 0..ENTRIES {
-                out[i] = s[i] - dx[i] + c_s[i] * shared;
-            }
-            for j in 0..Self::X {
-                let (f, _, c_e) = extra[j];
-                for i in 0..ENTRIES {
-                    r[i] -= f[i] * z[4 + j];
-                }
-                rshared += c_e * z[4 + j];
-                out[4 + j] = s[4 + j] - dot4(&f, x) + c_e * shared;
-            }
-            *rx = r;
-            *rz = out;
-            gap += dot(s, z);
-        }
-        (ry, rshared, gap)
-    }
-
-    fn factor_at_identity(&mut self) -> bool {
-        self.w.iter_mut().for_each(|w| *w = Nt::IDENTITY);
-        self.factor()
-    }
-
-    fn scale(
-        &mut self,
-        s: &[[f64; R]],
-        z: &[[f64; R]],
-        lambda: &mut [[f64; R]],
-    ) -> Result<(), &'static str> {
-        for (w, ((s, z), l)) in self.w.iter_mut().zip(s.iter().zip(z).zip(lambda)) {
-            let Some((at, wz)) = Nt::at(s, z) else {
-                return Err("left the cones");
-            };
-            *w = at;
-            *l = wz;
-        }
-        self.factor().then_some(()).ok_or("singular Newton system")
-    }
-
-    fn w(&self, i: usize) -> &Nt<R> {
-        &self.w[i]
     }
 
     /// With r₁ = Σ Pᵀ (W_s (W_s u + Q M⁻¹ ρ) − bz_s) − by and r₂ = bσ + Σ c_sᵀ u − ĉᵀ M⁻¹ ρ
@@ -821,10 +805,7 @@ pub fn margin(
         work.fit();
         Some(solve(work, vectors, settings))
     };
-    MARGIN.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut both) => run(&mut both),
-        Err(_) => run(&mut Default::default()),
-    })
+    with_work(&MARGIN, run)
 }
 
 /// Solve `loads::load_program(map, rank, unit, no limits, _, DEDICATED)` for the unit load
@@ -846,10 +827,7 @@ pub fn load(
         work.fit();
         Some(solve(work, vectors, settings))
     };
-    LOAD.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut both) => run(&mut both),
-        Err(_) => run(&mut Default::default()),
-    })
+    with_work(&LOAD, run)
 }
 
 #[cfg(test)]

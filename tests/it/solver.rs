@@ -169,6 +169,23 @@ fn the_dedicated_solver_agrees_with_clarabel_on_a_random_corpus() {
     assert!(solved * 100 >= total * 97, "{solved}/{total}");
 }
 
+/// Contacts with their friction and torsion coefficients as the corpus varies them: as
+/// drawn (variant 0), all 1e-3 of it, all ten times it, or alternating the two.
+fn varied(mut cs: Vec<C>, variant: usize) -> Vec<C> {
+    for (i, c) in cs.iter_mut().enumerate() {
+        let f = match variant {
+            1 => 1e-3,
+            2 => 10.0,
+            3 if i % 2 == 0 => 1e-3,
+            3 => 10.0,
+            _ => 1.0,
+        };
+        c.mu *= f;
+        c.gamma *= f;
+    }
+    cs
+}
+
 /// A fixed-size solver's margin program (`grasp::ipm::point` or `grasp::ipm::soft`, for
 /// grasps of one contact kind), at the torsion weight ρ given.
 type Fixed = fn(
@@ -200,18 +217,7 @@ fn fixed_margins_agree(kind: usize, rhos: &[f64], solve: Fixed, seed: u64) {
     let (mut worst_ref, mut worst_general): (f64, f64) = (0.0, 0.0);
     for k in [3, 4, 4, 4, 5, 6, 7, 8, 12, 16, 32, 64, 128, 256] {
         for variant in 0..4 {
-            let mut cs = random_contacts(&mut rng, k, &[kind]);
-            for (i, c) in cs.iter_mut().enumerate() {
-                let f = match variant {
-                    1 => 1e-3,
-                    2 => 10.0,
-                    3 if i % 2 == 0 => 1e-3,
-                    3 => 10.0,
-                    _ => 1.0,
-                };
-                c.mu *= f;
-                c.gamma *= f;
-            }
+            let cs = varied(random_contacts(&mut rng, k, &[kind]), variant);
             let text = toml(&cs, "", false);
             let Some((map, r)) = solvable(&text, &settings) else {
                 continue;
@@ -287,18 +293,7 @@ fn fixed_loads_agree(kind: usize, solve: FixedLoad, seed: u64) {
     let (mut worst_ref, mut worst_general): (f64, f64) = (0.0, 0.0);
     for k in [3, 4, 4, 5, 6, 8, 12, 16, 32, 64, 128] {
         for variant in 0..4 {
-            let mut cs = random_contacts(&mut rng, k, &[kind]);
-            for (i, c) in cs.iter_mut().enumerate() {
-                let f = match variant {
-                    1 => 1e-3,
-                    2 => 10.0,
-                    3 if i % 2 == 0 => 1e-3,
-                    3 => 10.0,
-                    _ => 1.0,
-                };
-                c.mu *= f;
-                c.gamma *= f;
-            }
+            let cs = varied(random_contacts(&mut rng, k, &[kind]), variant);
             let text = toml(&cs, "", false);
             let grasp = grasp::input::parse_grasp(&text, &settings).unwrap();
             let map = GraspMap::new(&grasp).unwrap();
