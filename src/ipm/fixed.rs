@@ -263,13 +263,97 @@ pub(super) fn gram_add<const E: usize, const N: usize>(
     }
 }
 
+/// The Cholesky factor L (lower) of the leading n × n block of the symmetric `s`, with a
+/// pivot that rounding has made ≤ 0 replaced by an infinite one: near the optimum a reduced
+/// system's entries reach 1e15 while a direction of it is nearly null, and its pivot comes
+/// out ≤ 0. That direction is then dropped (its entry of the solve is 0), as interior-point
+/// codes' modified Cholesky does, and the refinement on the unreduced system corrects the
+/// step. `None` only if `s` is not finite.
+#[allow(clippy::needless_range_loop)] // (the indices are the formula's)
+pub(super) fn modified_cholesky<const E: usize>(
+    s: &[[f64; E]; E],
+    n: usize,
+) -> Option<[[f64; E]; E]> {
+    let mut l = [[0.0; E]; E];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut sum = s[i][j];
+            for k in 0..j {
+                sum -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if !sum.is_finite() {
+                    return None;
+                }
+                l[i][i] = if sum <= 0.0 {
+                    f64::MAX.sqrt()
+                } else {
+                    sum.sqrt()
+                };
+            } else {
+                l[i][j] = sum / l[j][j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// x with L Lᵀ x = b on the first n entries (the rest 0), L from [`modified_cholesky`].
+#[allow(clippy::needless_range_loop)]
+pub(super) fn cholesky_solve<const E: usize>(
+    l: &[[f64; E]; E],
+    b: &[f64; E],
+    n: usize,
+) -> [f64; E] {
+    let mut x = [0.0; E];
+    for i in 0..n {
+        let mut sum = b[i];
+        for k in 0..i {
+            sum -= l[i][k] * x[k];
+        }
+        x[i] = sum / l[i][i];
+    }
+    for i in (0..n).rev() {
+        let mut sum = x[i];
+        for k in i + 1..n {
+            sum -= l[k][i] * x[k];
+        }
+        x[i] = sum / l[i][i];
+    }
+    x
+}
+
+/// A factored 6 × 6 leading block: nalgebra's Cholesky, or where rounding has made it fail,
+/// [`modified_cholesky`]'s.
+#[derive(Debug, Clone)]
+pub(super) enum Leading {
+    Exact(Chol),
+    Dropped([[f64; P]; P]),
+}
+
+impl Leading {
+    pub(super) fn solve(&self, b: &InnerRows) -> InnerRows {
+        match self {
+            Leading::Exact(chol) => chol.solve(b),
+            Leading::Dropped(l) => {
+                InnerRows::from(cholesky_solve(l, &std::array::from_fn(|a| b[a]), P))
+            }
+        }
+    }
+}
+
 /// The 6 × 6 leading block of a reduced system's upper triangle, factored (`None` if it is
-/// not positive definite or not finite).
-pub(super) fn leading_cholesky<const E: usize>(gram: &[[f64; E]; E]) -> Option<Chol> {
+/// not finite).
+pub(super) fn leading_cholesky<const E: usize>(gram: &[[f64; E]; E]) -> Option<Leading> {
     if !gram.iter().flatten().all(|v| v.is_finite()) {
         return None;
     }
-    Inner::from_fn(|a, b| gram[a.min(b)][a.max(b)]).cholesky()
+    let block = Inner::from_fn(|a, b| gram[a.min(b)][a.max(b)]);
+    if let Some(chol) = block.cholesky() {
+        return Some(Leading::Exact(chol));
+    }
+    let full: [[f64; P]; P] = std::array::from_fn(|a| std::array::from_fn(|b| block[(a, b)]));
+    modified_cholesky(&full, P).map(Leading::Dropped)
 }
 
 /// Every contact's scaling at (s, z) into `w`, and λ = W z; `Err` if a point has left the

@@ -15,7 +15,7 @@
 
 use super::fixed::{
     dot, dot3, gram_add, head, leading_cholesky, mul3, nan_max, power_of_two_above, solve, sub,
-    with_work, Chol, InnerRows, Nt, Rhs, Shape, Step, Vectors, M3, P, V3,
+    with_work, InnerRows, Leading, Nt, Rhs, Shape, Step, Vectors, M3, P, V3,
 };
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
@@ -159,7 +159,7 @@ struct Margin {
     /// Per contact W at the current scaling.
     w: Vec<Nt<MARGIN_CONE>>,
     /// The Cholesky factor of the reduced system's leading block, and its last column.
-    chol: Option<Chol>,
+    chol: Option<Leading>,
     last: SVector<f64, MARGIN_ROWS>,
 }
 
@@ -398,7 +398,7 @@ struct Load {
     /// the row under the peak); see [`Load::newton`].
     peak: Vec<(V3, f64)>,
     /// The Cholesky factor of S + g gᵀ / h, g and h (see [`Load::factor`]).
-    chol: Option<Chol>,
+    chol: Option<Leading>,
     g: InnerRows,
     h: f64,
 }

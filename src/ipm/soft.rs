@@ -19,8 +19,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::fixed::{
-    dot, gram_add, mul3, nan_max, power_of_two_above, solve, with_work, Nt, Rhs, Shape, Step,
-    Vectors, P,
+    cholesky_solve, dot, gram_add, modified_cholesky, mul3, nan_max, power_of_two_above, solve,
+    with_work, Nt, Rhs, Shape, Step, Vectors, P,
 };
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
@@ -199,7 +199,7 @@ fn fingers<const E: usize>(
 /// The bordered reduced system [S −g; gᵀ h] [dy; ds] = [r₁; r₂] (S positive semidefinite,
 /// h ≥ 0), factored. A reflection H with H g = γ e_E turns it into S̃ = H S H bordered by γ
 /// e_E, whose leading block (E − 1 rows) is positive definite exactly when the system is
-/// nonsingular: Cholesky there, and a 2 × 2 system for the last entry and ds with
+/// nonsingular: Cholesky there ([`modified_cholesky`]), and a 2 × 2 system for the last entry and ds with
 /// determinant σ₂₂ h + γ² > 0. (g changes with the scaling here, so the reflection is
 /// formed every iteration; h is often tiny, so ds is never eliminated first.)
 #[derive(Debug, Clone, Copy)]
@@ -247,23 +247,7 @@ impl<const E: usize> Bordered<E> {
                 s[a][b] -= v[a] * w[b] + w[a] * v[b];
             }
         }
-        let mut l = [[0.0; E]; E];
-        for i in 0..n {
-            for j in 0..=i {
-                let mut sum = s[i][j];
-                for k in 0..j {
-                    sum -= l[i][k] * l[j][k];
-                }
-                if i == j {
-                    if sum.is_nan() || sum <= 0.0 {
-                        return None;
-                    }
-                    l[i][i] = sum.sqrt();
-                } else {
-                    l[i][j] = sum / l[j][j];
-                }
-            }
-        }
+        let l = modified_cholesky(&s, n)?;
         let mut out = Bordered {
             l,
             v,
@@ -282,23 +266,7 @@ impl<const E: usize> Bordered<E> {
 
     /// The leading block's solve (entries below E − 1; the last is left 0).
     fn leading_solve(&self, b: &[f64; E]) -> [f64; E] {
-        let n = E - 1;
-        let mut x = [0.0; E];
-        for i in 0..n {
-            let mut sum = b[i];
-            for k in 0..i {
-                sum -= self.l[i][k] * x[k];
-            }
-            x[i] = sum / self.l[i][i];
-        }
-        for i in (0..n).rev() {
-            let mut sum = x[i];
-            for k in i + 1..n {
-                sum -= self.l[k][i] * x[k];
-            }
-            x[i] = sum / self.l[i][i];
-        }
-        x
+        cholesky_solve(&self.l, b, E - 1)
     }
 
     /// H u.

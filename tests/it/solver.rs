@@ -354,6 +354,74 @@ fn the_soft_finger_load_solver_agrees_with_the_references() {
     fixed_loads_agree(2, grasp::ipm::soft::load, 20261224);
 }
 
+/// Two soft fingers pinching (an adversarial review's cases): near the optimum a pivot of
+/// the reduced system's leading block is lost to rounding. The soft-finger solver once
+/// stopped there, 1e-10 short of the optimum, so that a margin just above the band's edge
+/// (1.0000184e-7) came out inside it; it now ends at the optimum (to 1e-12 of clarabel at
+/// 1e-12), and the verdict is force closure.
+#[test]
+fn two_soft_fingers_pinching_are_solved_to_the_optimum() {
+    let settings = Settings::default();
+    let pinch = |p: [f64; 6], n: [f64; 6], mu: f64, gamma: f64| {
+        (0..2)
+            .map(|i| {
+                format!(
+                    "[[contact]]\nposition = [{}, {}, {}]\nnormal = [{}, {}, {}]\n\
+                     type = \"soft-finger\"\nmu = {mu}\ngamma = {gamma}\n",
+                    p[3 * i],
+                    p[3 * i + 1],
+                    p[3 * i + 2],
+                    n[3 * i],
+                    n[3 * i + 1],
+                    n[3 * i + 2]
+                )
+            })
+            .collect::<String>()
+    };
+    let cases = [
+        pinch(
+            [0.0, -1.0, 0.0, 0.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0, -1.0, 0.0],
+            0.01,
+            2.0000367652670307e-07,
+        ),
+        pinch(
+            [
+                0.0,
+                -4.324220533351153,
+                0.0,
+                0.004324220533351153,
+                4.324220533351153,
+                0.0,
+            ],
+            [0.0009999998333333417, 1.0, 0.0, 0.0, -1.0, 0.0],
+            3.576062091843123,
+            0.01581323955032469,
+        ),
+    ];
+    for text in &cases {
+        let Some((map, r)) = solvable(text, &settings) else {
+            panic!("an internal force exists\n{text}");
+        };
+        let m = map.columns();
+        for rho in [1.0, 3.5] {
+            let ours = grasp::ipm::soft::margin(&map, &r, rho, &settings.solver)
+                .expect("its shape")
+                .expect("it converges");
+            let (plain, _) = margin_program(&map, &r, rho, Formulation::PLAIN);
+            let tight = reference(&plain, m).expect("the reference solves it");
+            assert!(
+                (ours.x[m] - tight).abs() <= 1e-12,
+                "{} {tight}\n{text}",
+                ours.x[m]
+            );
+        }
+    }
+    let grasp = grasp::load(cases[0].as_bytes(), &settings).unwrap();
+    let a = grasp::analyze(&grasp, &grasp::Options::default()).unwrap();
+    assert!(a.closure.force_closure(), "{:?}", a.closure);
+}
+
 /// The load program (theory §6) on the dedicated solver and on clarabel: the same least
 /// peak normal force for gravity and a twist on random grasps, and the dedicated solver
 /// never "solves" one clarabel finds infeasible. (Loads go to clarabel first; the dedicated
