@@ -122,15 +122,22 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
     let mut programs: Vec<((bool, Formulation), Program)> = Vec::new();
     let stages = [false, true]
         .into_iter()
-        .flat_map(|exact| program::stages_for(&settings.solver).map(move |stage| (exact, stage)));
-    for (exact, stage) in stages {
+        .flat_map(|exact| margin_stages(settings).map(move |stage| (exact, stage)));
+    for (exact, (stage, fixed)) in stages {
         let (formulation, _) = stage;
         if (!exact && skip_reported) || (exact && !weighted) {
             continue;
         }
         let key = (exact, formulation);
         let rho_stage = if exact { 1.0 } else { reported_rho };
-        let solved = solve_stage(map, rank, rho_stage, stage, settings, (&mut programs, key));
+        let solved = solve_stage(
+            map,
+            rank,
+            rho_stage,
+            (stage, fixed),
+            settings,
+            (&mut programs, key),
+        );
         let m = match solved {
             Ok(m) => m,
             Err(f) => {
@@ -222,9 +229,15 @@ pub fn closure(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Closu
         };
         if let (true, Some(_), Some(reported)) = (exact, &verdict, margin) {
             if !same_sign(reported) {
-                let again =
-                    solve_stage(map, rank, reported_rho, stage, settings, (&mut vec![], ()))
-                        .map(|again| again.optimum.map(|(x, _)| x * factor));
+                let again = solve_stage(
+                    map,
+                    rank,
+                    reported_rho,
+                    (stage, fixed),
+                    settings,
+                    (&mut vec![], ()),
+                )
+                .map(|again| again.optimum.map(|(x, _)| x * factor));
                 match again {
                     Ok(x) if same_sign(x) => margin = Some(x),
                     // Two programs that must agree in sign do not: neither number can be
@@ -299,13 +312,13 @@ pub fn probe(map: &GraspMap, rank: &Rank, settings: &Settings) -> Result<Probe, 
     }
     let mut last = None;
     let mut programs: Vec<(Formulation, Program)> = Vec::new();
-    for stage in program::stages_for(&settings.solver) {
+    for (stage, fixed) in margin_stages(settings) {
         let formulation = stage.0;
         let solved = solve_stage(
             map,
             rank,
             1.0,
-            stage,
+            (stage, fixed),
             settings,
             (&mut programs, formulation),
         );
@@ -413,18 +426,36 @@ fn internal_force(map: &GraspMap, f: &[f64], snap: f64) -> Vec<f64> {
     map.intrinsic_force_to_file(&f)
 }
 
-/// One stage's margin program (weight ρ): on a fixed-size solver where one applies
-/// ([`fixed_margin`]), else the stage's [`Program`], built once per key of `programs`.
+/// The margin program's stages: [`program::stages_for`], the dedicated one tried first on a
+/// fixed-size solver (`true`: [`fixed_margin`]) where one applies. Where its answer's
+/// certificate fails (margins near 0, which `--friction` searches for), the general
+/// dedicated solver comes next, as before there were fixed-size solvers, and clarabel after.
+fn margin_stages(settings: &Settings) -> impl Iterator<Item = ((Formulation, Attempt), bool)> {
+    program::stages_for(&settings.solver).flat_map(|stage| {
+        let fixed = stage == (program::DEDICATED, Attempt::Dedicated);
+        [(stage, true), (stage, false)]
+            .into_iter()
+            .take(if fixed { 2 } else { 1 })
+            .map(move |(s, f)| (s, f && fixed))
+    })
+}
+
+/// One stage's margin program (weight ρ): on a fixed-size solver (`fixed`:
+/// [`fixed_margin`]; a [`Failure`] where none applies or it does not converge), else the
+/// stage's [`Program`], built once per key of `programs`.
 fn solve_stage<K: PartialEq>(
     map: &GraspMap,
     rank: &Rank,
     rho: f64,
-    stage: (Formulation, Attempt),
+    (stage, fixed): ((Formulation, Attempt), bool),
     settings: &Settings,
     (programs, key): (&mut Vec<(K, Program)>, K),
 ) -> Result<Optimum, Failure> {
-    if let Some(m) = fixed_margin(map, rank, rho, stage, settings) {
-        return Ok(m);
+    if fixed {
+        return fixed_margin(map, rank, rho, stage, settings).ok_or_else(|| Failure {
+            status: "no fixed-size solver for this grasp, or it did not converge".into(),
+            iterations: 0,
+        });
     }
     let (formulation, attempt) = stage;
     let i = match programs.iter().position(|(k, _)| *k == key) {
