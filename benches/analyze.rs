@@ -121,6 +121,20 @@ fn parts(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("closure", k), |b| {
             b.iter(|| grasp::closure::closure(black_box(&map), &r, &settings))
         });
+        // Soft fingers' margin: the general dedicated solver and `ipm::soft`.
+        let soft = grasp::input::parse_grasp(&sphere_grasp(k, "soft-finger"), &settings).unwrap();
+        let map = GraspMap::new(&soft).unwrap();
+        let r = rank(&map, &settings);
+        let (dedicated, _) = margin_program(&map, &r, 1.0, grasp::program::DEDICATED);
+        g.bench_function(BenchmarkId::new("margin_dedicated_soft", k), |b| {
+            b.iter(|| black_box(&dedicated).solve_with(&settings.solver, Attempt::Dedicated))
+        });
+        assert!(
+            grasp::ipm::soft::margin(&map, &r, 1.0, &settings.solver).is_some_and(|s| s.is_ok())
+        );
+        g.bench_function(BenchmarkId::new("margin_soft", k), |b| {
+            b.iter(|| grasp::ipm::soft::margin(black_box(&map), &r, 1.0, &settings.solver))
+        });
     }
     g.finish();
 }
@@ -128,8 +142,8 @@ fn parts(c: &mut Criterion) {
 fn loads(c: &mut Criterion) {
     let settings = Settings::default();
     let mut g = c.benchmark_group("load");
-    // Soft fingers (the general dedicated solver), and point contacts (`ipm::point`'s load
-    // solver): `least_grip*` and `least_grip_point*`.
+    // Soft fingers (`ipm::soft`'s load solver) and point contacts (`ipm::point`'s):
+    // `least_grip*` and `least_grip_point*`.
     for (kind, suffix, k) in [4, 16, 64, 256]
         .into_iter()
         .flat_map(|k| [("soft-finger", "", k), ("point-with-friction", "_point", k)])
