@@ -171,9 +171,9 @@ pub fn least_grip(
     // The dedicated solver has no infeasibility detection: on a load that cannot be held it
     // runs until its iterates diverge (6–24 iterations in tests/it/solver.rs, clarabel then
     // decides in about 8). So it goes first only where the program is known to be feasible
-    // (a force-closure grasp, no limits); there it takes ~12 iterations to clarabel's ~10
-    // and is still 1.2–2.0× faster from 4 contacts up (README, "Speed"). Elsewhere
-    // clarabel alone.
+    // (a force-closure grasp, no limits); there it takes ~12 iterations to clarabel's ~10,
+    // and the fixed-size solvers are 2.8–5.8× faster than clarabel (README, "Choices").
+    // Elsewhere clarabel alone.
     let stages = crate::program::stages_for(&settings.solver)
         .filter(|(_, a)| feasible || *a != Attempt::Dedicated);
     // Grasps of point contacts or of soft fingers without limits go to their own solver in
