@@ -21,25 +21,25 @@ pub(super) type Chol = nalgebra::Cholesky<f64, nalgebra::Const<P>>;
 pub(super) type V3 = [f64; 3];
 pub(super) type M3 = [[f64; 3]; 3];
 
-#[inline(always)]
+#[inline]
 pub(super) fn dot3(a: &V3, b: &V3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-#[inline(always)]
+#[inline]
 pub(super) fn mul3(m: &M3, v: &V3) -> V3 {
     std::array::from_fn(|i| dot3(&m[i], v))
 }
 
 /// A cone vector's second-order part.
-#[inline(always)]
+#[inline]
 pub(super) fn head<const R: usize>(v: &[f64; R]) -> V3 {
     [v[0], v[1], v[2]]
 }
 
 /// A contact's cone rows: one three-row second-order cone, then R − 3 non-negative rows.
 /// u · v.
-#[inline(always)]
+#[inline]
 pub(super) fn dot<const R: usize>(a: &[f64; R], b: &[f64; R]) -> f64 {
     let mut d = dot3(&head(a), &head(b));
     for r in 3..R {
@@ -65,7 +65,7 @@ impl<const R: usize> Nt<R> {
     };
 
     /// The scaling at (s, z) and λ = W z; `None` if either has left the cones.
-    #[inline(always)]
+    #[inline]
     pub(super) fn at(s: &[f64; R], z: &[f64; R]) -> Option<(Self, [f64; R])> {
         let mut w = [0.0; 3];
         let eta = soc_scaling(&head(s), &head(z), &mut w)?;
@@ -97,7 +97,7 @@ impl<const R: usize> Nt<R> {
     }
 
     /// W v.
-    #[inline(always)]
+    #[inline]
     pub(super) fn apply(&self, v: &[f64; R]) -> [f64; R] {
         let mut out = *v;
         out[..3].copy_from_slice(&mul3(&self.m, &head(v)));
@@ -109,7 +109,7 @@ impl<const R: usize> Nt<R> {
 }
 
 /// u ∘ v (the Jordan product of a contact's cones).
-#[inline(always)]
+#[inline]
 pub(super) fn jordan<const R: usize>(u: &[f64; R], v: &[f64; R]) -> [f64; R] {
     let mut out = [0.0; R];
     out[0] = dot3(&head(u), &head(v));
@@ -122,7 +122,7 @@ pub(super) fn jordan<const R: usize>(u: &[f64; R], v: &[f64; R]) -> [f64; R] {
 }
 
 /// x with λ ∘ x = r.
-#[inline(always)]
+#[inline]
 pub(super) fn jordan_solve<const R: usize>(l: &[f64; R], r: &[f64; R]) -> [f64; R] {
     let mut out = [0.0; R];
     let x0 = (l[0] * r[0] - l[1] * r[1] - l[2] * r[2]) / soc_det(&head(l));
@@ -136,13 +136,13 @@ pub(super) fn jordan_solve<const R: usize>(l: &[f64; R], r: &[f64; R]) -> [f64; 
 }
 
 /// Whether u is strictly inside the cones.
-#[inline(always)]
+#[inline]
 pub(super) fn interior<const R: usize>(u: &[f64; R]) -> bool {
     u[0] > 0.0 && soc_det(&head(u)) > 0.0 && (3..R).all(|r| u[r] > 0.0)
 }
 
 /// The least over a contact's cones of det λ (√(det s det z), s z on a non-negative row).
-#[inline(always)]
+#[inline]
 pub(super) fn least_det<const R: usize>(s: &[f64; R], z: &[f64; R]) -> f64 {
     let mut least = (soc_det(&head(s)) * soc_det(&head(z))).sqrt();
     for r in 3..R {
@@ -152,20 +152,20 @@ pub(super) fn least_det<const R: usize>(s: &[f64; R], z: &[f64; R]) -> f64 {
 }
 
 /// How far u is outside the cones at worst (‖u₁‖ − u₀, −u on a non-negative row).
-#[inline(always)]
+#[inline]
 pub(super) fn outside<const R: usize>(u: &[f64; R]) -> f64 {
     let cone = (u[1] * u[1] + u[2] * u[2]).sqrt() - u[0];
     u[3..].iter().fold(cone, |out, v| out.max(-v))
 }
 
 /// u + α du.
-#[inline(always)]
+#[inline]
 pub(super) fn axpy<const R: usize>(u: &[f64; R], alpha: f64, du: &[f64; R]) -> [f64; R] {
     std::array::from_fn(|r| u[r] + alpha * du[r])
 }
 
 /// u − v.
-#[inline(always)]
+#[inline]
 pub(super) fn sub<const R: usize>(u: &[f64; R], v: &[f64; R]) -> [f64; R] {
     std::array::from_fn(|r| u[r] - v[r])
 }
@@ -211,7 +211,7 @@ pub(super) fn max_step<const R: usize>(
 }
 
 /// max(a, b), NaN if either is (`f64::max` drops a NaN).
-#[inline(always)]
+#[inline]
 pub(super) fn nan_max(a: f64, b: f64) -> f64 {
     if a.is_nan() || b.is_nan() {
         f64::NAN
@@ -247,7 +247,7 @@ pub(super) fn power_of_two_above(needed: f64) -> f64 {
 /// `rows`ᵀ `rows` added into the upper triangle of `gram`: the reduced system as a Gram
 /// matrix of W P, not Pᵀ W² P (W² formed from w̄ loses the small eigenvalues of cones near
 /// their boundary).
-#[inline(always)]
+#[inline]
 pub(super) fn gram_add<const E: usize, const N: usize>(
     gram: &mut [[f64; E]; E],
     rows: &[[f64; E]; N],

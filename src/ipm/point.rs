@@ -46,37 +46,37 @@ struct Contact<const E: usize> {
 
 impl<const E: usize> Contact<E> {
     /// D⁻ᵀ v: the u with Dᵀ u = v (Dᵀ u = (u₁, u₂, a u₀)).
-    #[inline(always)]
+    #[inline]
     fn d_inv_t(&self, v: &V3) -> V3 {
         [v[2] * self.a_inv, v[0], v[1]]
     }
 
     /// Dᵀ v.
-    #[inline(always)]
+    #[inline]
     fn d_t(&self, v: &V3) -> V3 {
         [v[1], v[2], self.a * v[0]]
     }
 
     /// D v.
-    #[inline(always)]
+    #[inline]
     fn d(&self, v: &V3) -> V3 {
         [self.a * v[2], v[0], v[1]]
     }
 
     /// D⁻¹ v.
-    #[inline(always)]
+    #[inline]
     fn d_inv(&self, v: &V3) -> V3 {
         [v[1], v[2], v[0] * self.a_inv]
     }
 
     /// P y.
-    #[inline(always)]
+    #[inline]
     fn p_times(&self, y: &SVector<f64, E>) -> V3 {
         std::array::from_fn(|j| (0..E).map(|e| self.p[j][e] * y[e]).sum())
     }
 
     /// out += Pᵀ v.
-    #[inline(always)]
+    #[inline]
     fn pt_add(&self, v: &V3, out: &mut SVector<f64, E>) {
         for e in 0..E {
             out[e] += self.p[0][e] * v[0] + self.p[1][e] * v[1] + self.p[2][e] * v[2];
@@ -137,7 +137,7 @@ fn contacts<const E: usize>(
 }
 
 /// W P, one contact's block of the reduced system's Gram factor.
-#[inline(always)]
+#[inline]
 fn w_times_p<const E: usize>(w: &M3, p: &[[f64; E]; 3]) -> [[f64; E]; 3] {
     std::array::from_fn(|j| {
         std::array::from_fn(|e| w[j][0] * p[0][e] + w[j][1] * p[1][e] + w[j][2] * p[2][e])
@@ -424,7 +424,7 @@ impl Load {
     }
 
     /// ρ of a contact's elimination (see [`Load::newton`]) and u = D⁻ᵀ bx, W u.
-    #[inline(always)]
+    #[inline]
     fn rho(
         contact: &Contact<P>,
         w: &Nt<LOAD_CONE>,

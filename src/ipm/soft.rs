@@ -59,44 +59,44 @@ struct Finger<const E: usize> {
 
 impl<const E: usize> Finger<E> {
     /// D x.
-    #[inline(always)]
+    #[inline]
     fn d(&self, x: &V4) -> V4 {
         [self.a * x[2], x[0], x[1], self.g * x[2] - x[3]]
     }
 
     /// Dᵀ v.
-    #[inline(always)]
+    #[inline]
     fn d_t(&self, v: &V4) -> V4 {
         [v[1], v[2], self.a * v[0] + self.g * v[3], -v[3]]
     }
 
     /// D⁻¹ v.
-    #[inline(always)]
+    #[inline]
     fn d_inv(&self, v: &V4) -> V4 {
         let n = v[0] * self.a_inv;
         [v[1], v[2], n, self.g * n - v[3]]
     }
 
     /// D⁻ᵀ v.
-    #[inline(always)]
+    #[inline]
     fn d_inv_t(&self, v: &V4) -> V4 {
         [(v[2] + self.g * v[3]) * self.a_inv, v[0], v[1], -v[3]]
     }
 
     /// The square block's coefficients on the shared variable (with a minus sign).
-    #[inline(always)]
+    #[inline]
     fn c_s(&self) -> V4 {
         [self.c, 0.0, 0.0, self.ct]
     }
 
     /// P y.
-    #[inline(always)]
+    #[inline]
     fn p_times(&self, y: &SVector<f64, E>) -> V4 {
         std::array::from_fn(|j| (0..E).map(|e| self.p[j][e] * y[e]).sum())
     }
 
     /// out += Pᵀ v.
-    #[inline(always)]
+    #[inline]
     fn pt_add(&self, v: &V4, out: &mut SVector<f64, E>) {
         for e in 0..E {
             out[e] += self.p[0][e] * v[0]
@@ -109,7 +109,7 @@ impl<const E: usize> Finger<E> {
     /// The eliminated rows (X of them: the second torsion row, then the load's row under the
     /// peak), each as (F x's coefficients, K = F D⁻¹'s, c_e = the shared variable's with a
     /// minus sign).
-    #[inline(always)]
+    #[inline]
     fn extra<const X: usize>(&self) -> [(V4, V4, f64); X] {
         std::array::from_fn(|j| match j {
             // g x_n + x_τ − ct σ = 2 g s₀/a − s₃ over the square rows s.
@@ -125,13 +125,13 @@ impl<const E: usize> Finger<E> {
 }
 
 /// W of the square block (its friction cone's matrix and its first torsion row's ω).
-#[inline(always)]
+#[inline]
 fn w_square<const R: usize>(w: &Nt<R>, v: &V4) -> V4 {
     let h = mul3(&w.m, &[v[0], v[1], v[2]]);
     [h[0], h[1], h[2], w.lp[3] * v[3]]
 }
 
-#[inline(always)]
+#[inline]
 fn dot4(a: &V4, b: &V4) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
 }
@@ -346,7 +346,7 @@ impl<const E: usize, const R: usize> Soft<E, R> {
     }
 
     /// ρ = −Qᵀ W_s u + K bz_s − bz_e of a contact, with u = D⁻ᵀ bx and W_s u.
-    #[inline(always)]
+    #[inline]
     fn rho(
         finger: &Finger<E>,
         w: &Nt<R>,
