@@ -435,7 +435,9 @@ impl Svd {
         let cols = m.max(p);
         let mat = faer::Mat::<f64>::from_fn(p, cols, |r, c| if c < m { a[(r, c)] } else { 0.0 });
         // faer reports non-convergence only for non-finite input, which validation excludes.
-        let svd = mat.thin_svd().ok()?;
+        let svd = mat.thin_svd();
+        clear_upper_vector_state();
+        let svd = svd.ok()?;
         let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
         Some(Svd::descending(
             (p, cols, m),
@@ -591,6 +593,23 @@ const NALGEBRA_MAX_ITER: usize = 1000;
 /// The widest map nalgebra's SVD is tried on: beyond about 16 contacts faer's is as fast
 /// (and the check costs as much again).
 const NALGEBRA_MAX_COLUMNS: usize = 48;
+
+/// `vzeroupper`, after faer: its matrix-product kernels (assembly, AVX-512 where the CPU
+/// has it) return with the upper halves of the vector registers in use, and until they
+/// are cleared the SSE code that follows on the thread (the margin solve, writing numbers)
+/// runs slower: writing a number took 52–66 ns after a 6 × 3072 SVD, 37–41 ns after this.
+fn clear_upper_vector_state() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        #[target_feature(enable = "avx")]
+        fn zero_upper() {
+            std::arch::x86_64::_mm256_zeroupper();
+        }
+        // SAFETY: the CPU has AVX (checked above), all `vzeroupper` needs; it changes no
+        // value the compiler keeps in a register across the call.
+        unsafe { zero_upper() }
+    }
+}
 
 /// Whether `svd` is an SVD of `a` to rounding: UᵀU = I and VᵀV = I entry by entry, and
 /// |U Σ Vᵀ − A| ≤ |A|, both to [`SVD_CHECK`] (Frobenius norms, A padded as in [`Svd`]).
