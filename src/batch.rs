@@ -601,42 +601,61 @@ pub fn analyze(
     err: &mut dyn io::Write,
 ) -> io::Result<ExitStatus> {
     let mut bad = false;
-    for_each_ordered(
-        pool,
-        jobs(entries, input),
-        512,
-        |job| {
-            let analysed = Analysed::run(job, options);
+    // An error record's human line, on `err`.
+    let mut human = |line: Option<String>| {
+        if let Some(line) = line {
+            bad = true;
+            let _ = writeln!(err, "{line}");
+        }
+    };
+    let mut jobs = jobs(entries, input);
+    match (jobs.next(), jobs.next()) {
+        // One grasp: its record goes straight into `out`'s buffer. A large grasp's report
+        // is most of a megabyte (1,024 contacts: 0.8 MB), which would otherwise be written
+        // whole into fresh memory first (230 of the process's 1,045 page faults).
+        (Some(job), None) => {
+            let analysed = pool.install(|| Analysed::run(job, options));
             let record = analysed.record();
-            // Room for a four-contact report from the start (about 3.5 kB), not a string
-            // grown from 128 bytes by doubling.
-            let mut line = Vec::with_capacity(4096);
-            let written = if pretty {
-                serde_json::to_writer_pretty(&mut line, &record)
-            } else {
-                serde_json::to_writer(&mut line, &record)
-            };
-            let line = written.map(|()| line);
-            let human = match &record {
-                Record::Error(e) => Some(e.human()),
-                Record::Report(_) => None,
-            };
-            (line, human)
-        },
-        |(line, human)| -> io::Result<()> {
-            if let Some(h) = human {
-                bad = true;
-                let _ = writeln!(err, "{h}");
-            }
-            out.write_all(&line?)?;
-            out.write_all(b"\n")
-        },
-    )?;
+            human(record.human());
+            write_json(&mut *out, &record, pretty)?;
+            out.write_all(b"\n")?;
+        }
+        (first, second) => for_each_ordered(
+            pool,
+            first.into_iter().chain(second).chain(jobs),
+            512,
+            |job| {
+                let analysed = Analysed::run(job, options);
+                let record = analysed.record();
+                // Room for a four-contact report from the start (about 3.5 kB), not a
+                // string grown from 128 bytes by doubling.
+                let mut line = Vec::with_capacity(4096);
+                let line = write_json(&mut line, &record, pretty).map(|()| line);
+                (line, record.human())
+            },
+            |(line, error)| -> io::Result<()> {
+                human(error);
+                out.write_all(&line?)?;
+                out.write_all(b"\n")
+            },
+        )?,
+    }
     Ok(if bad {
         ExitStatus::Error
     } else {
         ExitStatus::Success
     })
+}
+
+/// One record's JSON on `out`, indented if `pretty`.
+fn write_json(out: impl io::Write, record: &Record<'_>, pretty: bool) -> io::Result<()> {
+    let written = if pretty {
+        serde_json::to_writer_pretty(out, record)
+    } else {
+        serde_json::to_writer(out, record)
+    };
+    // (An I/O error comes back as itself: a closed pipe stays `BrokenPipe`.)
+    written.map_err(io::Error::from)
 }
 
 /// Where `grasp contacts` writes.

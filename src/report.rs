@@ -31,6 +31,16 @@ pub enum Record<'a> {
     Error(ErrorRecord<'a>),
 }
 
+impl Record<'_> {
+    /// An error record's line for stderr; none for a report.
+    pub fn human(&self) -> Option<String> {
+        match self {
+            Record::Error(e) => Some(e.human()),
+            Record::Report(_) => None,
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 pub struct Report<'a> {
     pub schema_version: u32,
