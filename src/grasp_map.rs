@@ -597,7 +597,8 @@ const NALGEBRA_MAX_COLUMNS: usize = 48;
 /// `vzeroupper`, after faer: its matrix-product kernels (assembly, AVX-512 where the CPU
 /// has it) return with the upper halves of the vector registers in use, and until they
 /// are cleared the SSE code that follows on the thread (the margin solve, writing numbers)
-/// runs slower: writing a number took 52–66 ns after a 6 × 3072 SVD, 37–41 ns after this.
+/// runs slower. `grasp analyze` of 1,024 point contacts took 22.3 ms without this and
+/// 17.6 ms with it (README, "Speed").
 fn clear_upper_vector_state() {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx") {
