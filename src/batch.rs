@@ -617,8 +617,13 @@ pub fn analyze(
             let analysed = pool.install(|| Analysed::run(job, options));
             let record = analysed.record();
             human(record.human());
-            write_json(&mut *out, &record, pretty)?;
-            out.write_all(b"\n")?;
+            // (Through a buffer of its own: the serialiser's many small writes then stay
+            // out of `out`'s dynamic calls.)
+            use io::Write as _;
+            let mut buffered = io::BufWriter::with_capacity(1 << 16, &mut *out);
+            write_json(&mut buffered, &record, pretty)?;
+            buffered.write_all(b"\n")?;
+            buffered.flush()?;
         }
         (first, second) => for_each_ordered(
             pool,
