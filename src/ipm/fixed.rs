@@ -170,51 +170,41 @@ pub(super) fn sub<const R: usize>(u: &[f64; R], v: &[f64; R]) -> [f64; R] {
     std::array::from_fn(|r| u[r] - v[r])
 }
 
-/// The largest α ≤ `cap` with u + α du and u + α dv in every cone (u inside them), and
-/// with `each`, the largest for du and for dv apart ([`Shape::SEPARATE_STEPS`]); else both
-/// entries are the joint one. With n = √det u and B the boost taking e to u/n,
-/// u + α d = n B (e + α ρ) for ρ = B⁻¹ d / n, and e + α ρ is in the cone while
-/// α (‖ρ₁‖ − ρ₀) ≤ 1: one square root a cone and one a direction, where solving
-/// det(u + α d) = 0 takes three.
-pub(super) fn max_step<const R: usize>(
+/// The largest α ≤ `cap` with u + α d in every cone (u inside them) for each direction d
+/// of `dirs`. With n = √det u and B the boost taking e to u/n, u + α d = n B (e + α ρ) for
+/// ρ = B⁻¹ d / n, and e + α ρ is in the cone while α (‖ρ₁‖ − ρ₀) ≤ 1: one square root a
+/// cone and one a direction, where solving det(u + α d) = 0 takes three.
+pub(super) fn max_step<const R: usize, const D: usize>(
     u: &[[f64; R]],
-    du: &[[f64; R]],
-    dv: &[[f64; R]],
+    dirs: [&[[f64; R]]; D],
     cap: f64,
-    each: bool,
-) -> [f64; 2] {
-    // One bound for both directions, or one each (by the same rule, so that the joint one
-    // is what it was before there were two).
-    let mut alpha = [cap; 2];
-    for ((u, du), dv) in u.iter().zip(du).zip(dv) {
+) -> f64 {
+    let mut alpha = cap;
+    for (i, u) in u.iter().enumerate() {
         let det = soc_det(&head(u));
         if !(det > 0.0 && u[0] > 0.0) {
-            return [0.0; 2];
+            return 0.0;
         }
         let inv = 1.0 / det.sqrt();
         let ub = [u[0] * inv, u[1] * inv, u[2] * inv];
         let q = 1.0 / (ub[0] + 1.0);
-        for (j, d) in [du, dv].into_iter().enumerate() {
-            let alpha = &mut alpha[if each { j } else { 0 }];
+        for d in dirs.map(|d| &d[i]) {
             let t = ub[0] * d[0] - ub[1] * d[1] - ub[2] * d[2];
             let f = (t + d[0]) * q;
             let (r1, r2) = (d[1] - f * ub[1], d[2] - f * ub[2]);
             let m = ((r1 * r1 + r2 * r2).sqrt() - t) * inv;
-            if m * *alpha > 1.0 {
-                *alpha = 1.0 / m;
+            if m * alpha > 1.0 {
+                alpha = 1.0 / m;
             }
             for r in 3..R {
                 if u[r].is_nan() || u[r] <= 0.0 {
-                    return [0.0; 2];
+                    return 0.0;
                 }
                 if d[r] < 0.0 {
-                    *alpha = alpha.min(-u[r] / d[r]);
+                    alpha = alpha.min(-u[r] / d[r]);
                 }
             }
         }
-    }
-    if !each {
-        alpha[1] = alpha[0];
     }
     alpha
 }
@@ -758,7 +748,7 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
         for (o, (l, w)) in sds_a.iter_mut().zip(lambda.iter().zip(&affine.wdz)) {
             *o = std::array::from_fn(|r| -l[r] - w[r]);
         }
-        let alpha_a = max_step(lambda, sds_a, &affine.wdz, 1.0, false)[0];
+        let alpha_a = max_step(lambda, [sds_a, &affine.wdz], 1.0);
         let affine_gap: f64 = (lambda.iter().zip(sds_a.iter()))
             .zip(&affine.wdz)
             .map(|((l, ds), dz)| dot(&axpy(l, alpha_a, ds), &axpy(l, alpha_a, dz)))
@@ -785,7 +775,15 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
             *ds = work.w(i).apply(o);
         }
         // The primal's and the dual's ways to the boundary: each its own, or their least.
-        let to_boundary = max_step(lambda, sds, &step.wdz, f64::INFINITY, S::SEPARATE_STEPS);
+        let to_boundary = if S::SEPARATE_STEPS {
+            let inf = f64::INFINITY;
+            [
+                max_step(lambda, [sds], inf),
+                max_step(lambda, [&step.wdz], inf),
+            ]
+        } else {
+            [max_step(lambda, [sds, &step.wdz], f64::INFINITY); 2]
+        };
         let mut fraction = step_fraction(alpha_a, pres <= tol, rel_gap);
         let mut alpha = to_boundary.map(|to| (fraction * to).min(1.0));
         loop {
@@ -901,7 +899,7 @@ pub(super) mod tests {
             let u = [(a * a + b * b).sqrt() + 0.01 + next().abs(), a, b];
             let du = [next(), next(), next()];
             let dv = [next() * 3.0, next(), next()];
-            let ours = max_step(&[u], &[du], &[dv], f64::INFINITY, false)[0];
+            let ours = max_step(&[u], [&[du], &[dv]], f64::INFINITY);
             let qc = soc_det(&u).max(0.0);
             let theirs = super::super::soc_step(
                 &u,
@@ -921,11 +919,9 @@ pub(super) mod tests {
             let (p, dp) = (0.01 + next().abs(), next());
             let with = max_step(
                 &[[u[0], u[1], u[2], p]],
-                &[[du[0], du[1], du[2], dp]],
-                &[[dv[0], dv[1], dv[2], 0.0]],
+                [&[[du[0], du[1], du[2], dp]], &[[dv[0], dv[1], dv[2], 0.0]]],
                 f64::INFINITY,
-                false,
-            )[0];
+            );
             let row = if dp < 0.0 { -p / dp } else { f64::INFINITY };
             assert_eq!(with, ours.min(row));
         }
