@@ -2057,26 +2057,23 @@ fn step_fraction(alpha_a: f64, feasible: bool, rel_gap: f64) -> f64 {
     }
 }
 
-/// One trial of a step of `alpha` (one length, or a primal and a dual one, each with its
-/// way `to_boundary`; the point it gives `inside` the cones or not, `centred` in the
-/// neighbourhood or not): whether it stands. If not, a long step that leaves the cones or
-/// the neighbourhood becomes the usual one, and a usual one that leaves the cones is
-/// shortened (rounding can put a point on the boundary).
-fn step_stands<const D: usize>(
+/// One trial of a step of `alpha` (the point it gives `inside` the cones or not, `centred`
+/// in the neighbourhood or not): whether it stands. If not, a long step that leaves the
+/// cones or the neighbourhood becomes the usual one, and a usual one that leaves the cones
+/// is shortened (rounding can put a point on the boundary).
+fn step_stands(
     fraction: &mut f64,
-    alpha: &mut [f64; D],
-    to_boundary: [f64; D],
+    alpha: &mut f64,
+    to_boundary: f64,
     inside: bool,
     centred: impl FnOnce() -> bool,
 ) -> bool {
     if *fraction > FRACTION && !(inside && centred()) {
         *fraction = FRACTION;
-        for (a, to) in alpha.iter_mut().zip(to_boundary) {
-            *a = (FRACTION * to).min(1.0);
-        }
+        *alpha = (FRACTION * to_boundary).min(1.0);
         false
     } else if !inside {
-        alpha.iter_mut().for_each(|a| *a *= 0.8);
+        *alpha *= 0.8;
         false
     } else {
         true
@@ -2388,8 +2385,7 @@ fn solve_in(
             }
             let inside = interior(cones, next_s) && interior(cones, next_z);
             let centred = || centred(cones, next_s, next_z, degree);
-            let alphas = std::array::from_mut(&mut alpha);
-            if step_stands(&mut fraction, alphas, [to_boundary], inside, centred) {
+            if step_stands(&mut fraction, &mut alpha, to_boundary, inside, centred) {
                 break;
             }
         }

@@ -25,7 +25,7 @@ Example:
   normal = [0.0, -1.0, 0.0]
 
   $ grasp analyze pinch.toml | jq -c '{rank, force_closure, margin: .closure.margin}'
-  {\"rank\":6,\"force_closure\":true,\"margin\":0.09999999999999948}
+  {\"rank\":6,\"force_closure\":true,\"margin\":0.09999999999999938}
 
   The margin is γ/(2L) = 0.1 (theory §4, L = 1): squeezing with normal force 1/2 per
   finger leaves torsional friction γ·1/2 to spare.

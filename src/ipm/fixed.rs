@@ -170,17 +170,18 @@ pub(super) fn sub<const R: usize>(u: &[f64; R], v: &[f64; R]) -> [f64; R] {
     std::array::from_fn(|r| u[r] - v[r])
 }
 
-/// The largest α ≤ `cap` with u + α d in every cone (u inside them) for each direction d
-/// of `dirs`. With n = √det u and B the boost taking e to u/n, u + α d = n B (e + α ρ) for
-/// ρ = B⁻¹ d / n, and e + α ρ is in the cone while α (‖ρ₁‖ − ρ₀) ≤ 1: one square root a
-/// cone and one a direction, where solving det(u + α d) = 0 takes three.
-pub(super) fn max_step<const R: usize, const D: usize>(
+/// The largest α ≤ `cap` with u + α du and u + α dv in every cone (u inside them). With
+/// n = √det u and B the boost taking e to u/n, u + α d = n B (e + α ρ) for ρ = B⁻¹ d / n,
+/// and e + α ρ is in the cone while α (‖ρ₁‖ − ρ₀) ≤ 1: one square root a cone and one a
+/// direction, where solving det(u + α d) = 0 takes three.
+pub(super) fn max_step<const R: usize>(
     u: &[[f64; R]],
-    dirs: [&[[f64; R]]; D],
+    du: &[[f64; R]],
+    dv: &[[f64; R]],
     cap: f64,
 ) -> f64 {
     let mut alpha = cap;
-    for (i, u) in u.iter().enumerate() {
+    for ((u, du), dv) in u.iter().zip(du).zip(dv) {
         let det = soc_det(&head(u));
         if !(det > 0.0 && u[0] > 0.0) {
             return 0.0;
@@ -188,7 +189,7 @@ pub(super) fn max_step<const R: usize, const D: usize>(
         let inv = 1.0 / det.sqrt();
         let ub = [u[0] * inv, u[1] * inv, u[2] * inv];
         let q = 1.0 / (ub[0] + 1.0);
-        for d in dirs.map(|d| &d[i]) {
+        for d in [du, dv] {
             let t = ub[0] * d[0] - ub[1] * d[1] - ub[2] * d[2];
             let f = (t + d[0]) * q;
             let (r1, r2) = (d[1] - f * ub[1], d[2] - f * ub[2]);
@@ -505,9 +506,6 @@ pub(super) trait Shape<const E: usize, const N: usize, const R: usize> {
     /// How many of a contact's cone rows are in its own block of the program's rows; the
     /// rest (a load's row under the peak) come after every contact's block, row by row.
     const CONTACT_ROWS: usize;
-    /// Whether the primal (x, s) and the dual (y, z) step lengths are their own, each to
-    /// its own boundary, rather than the least of the two (README, "Choices").
-    const SEPARATE_STEPS: bool = false;
 
     fn count(&self) -> usize;
     /// b of the equality rows, as [`Shape::residual`] measures them.
@@ -748,7 +746,7 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
         for (o, (l, w)) in sds_a.iter_mut().zip(lambda.iter().zip(&affine.wdz)) {
             *o = std::array::from_fn(|r| -l[r] - w[r]);
         }
-        let alpha_a = max_step(lambda, [sds_a, &affine.wdz], 1.0);
+        let alpha_a = max_step(lambda, sds_a, &affine.wdz, 1.0);
         let affine_gap: f64 = (lambda.iter().zip(sds_a.iter()))
             .zip(&affine.wdz)
             .map(|((l, ds), dz)| dot(&axpy(l, alpha_a, ds), &axpy(l, alpha_a, dz)))
@@ -774,23 +772,13 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
             *o = sub(&dc[i], &step.wdz[i]);
             *ds = work.w(i).apply(o);
         }
-        // The primal's and the dual's ways to the boundary: each its own, or their least.
-        let to_boundary = if S::SEPARATE_STEPS {
-            let inf = f64::INFINITY;
-            [
-                max_step(lambda, [sds], inf),
-                max_step(lambda, [&step.wdz], inf),
-            ]
-        } else {
-            [max_step(lambda, [sds, &step.wdz], f64::INFINITY); 2]
-        };
+        let to_boundary = max_step(lambda, sds, &step.wdz, f64::INFINITY);
         let mut fraction = step_fraction(alpha_a, pres <= tol, rel_gap);
-        let mut alpha = to_boundary.map(|to| (fraction * to).min(1.0));
+        let mut alpha = (fraction * to_boundary).min(1.0);
         loop {
-            if alpha.iter().any(|a| a.is_nan() || *a <= 1e-12) {
+            if alpha.is_nan() || alpha <= 1e-12 {
                 return give_up!("stalled", it);
             }
-            let [alpha_p, alpha_d] = alpha;
             let mut inside = true;
             let mut sz = 0.0;
             let mut least = f64::INFINITY;
@@ -798,8 +786,8 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
             for ((ns, nz), ((s, ds), (z, dz))) in
                 points.zip(s.iter().zip(ds.iter()).zip(z.iter().zip(&step.dz)))
             {
-                *ns = axpy(s, alpha_p, ds);
-                *nz = axpy(z, alpha_d, dz);
+                *ns = axpy(s, alpha, ds);
+                *nz = axpy(z, alpha, dz);
                 inside &= interior(ns) && interior(nz);
                 sz += dot(ns, nz);
                 least = least.min(least_det(ns, nz));
@@ -811,12 +799,11 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
         }
         std::mem::swap(s, next_s);
         std::mem::swap(z, next_z);
-        let [alpha_p, alpha_d] = alpha;
         for (v, d) in x.iter_mut().zip(&step.dx) {
-            *v = axpy(v, alpha_p, d);
+            *v = axpy(v, alpha, d);
         }
-        shared += alpha_p * step.dshared;
-        y += step.dy * alpha_d;
+        shared += alpha * step.dshared;
+        y += step.dy * alpha;
     }
     give_up!("did not converge", cap)
 }
@@ -899,7 +886,7 @@ pub(super) mod tests {
             let u = [(a * a + b * b).sqrt() + 0.01 + next().abs(), a, b];
             let du = [next(), next(), next()];
             let dv = [next() * 3.0, next(), next()];
-            let ours = max_step(&[u], [&[du], &[dv]], f64::INFINITY);
+            let ours = max_step(&[u], &[du], &[dv], f64::INFINITY);
             let qc = soc_det(&u).max(0.0);
             let theirs = super::super::soc_step(
                 &u,
@@ -919,7 +906,8 @@ pub(super) mod tests {
             let (p, dp) = (0.01 + next().abs(), next());
             let with = max_step(
                 &[[u[0], u[1], u[2], p]],
-                [&[[du[0], du[1], du[2], dp]], &[[dv[0], dv[1], dv[2], 0.0]]],
+                &[[du[0], du[1], du[2], dp]],
+                &[[dv[0], dv[1], dv[2], 0.0]],
                 f64::INFINITY,
             );
             let row = if dp < 0.0 { -p / dp } else { f64::INFINITY };

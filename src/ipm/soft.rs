@@ -383,7 +383,6 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
         "soft fingers, load"
     };
     const CONTACT_ROWS: usize = MARGIN_CONE;
-    const SEPARATE_STEPS: bool = true;
 
     fn count(&self) -> usize {
         self.fingers.len()
