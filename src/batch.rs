@@ -610,9 +610,9 @@ pub fn analyze(
     };
     let mut jobs = jobs(entries, input);
     match (jobs.next(), jobs.next()) {
-        // One grasp: its record goes straight into `out`'s buffer. A large grasp's report
-        // is most of a megabyte (1,024 contacts: 0.8 MB), which would otherwise be written
-        // whole into fresh memory first (230 of the process's 1,045 page faults).
+        // One grasp: its record goes straight into `out`. A large grasp's report is most
+        // of a megabyte (1,024 contacts: 0.8 MB), which would otherwise be written whole
+        // into fresh memory first (the process then took 1,054 page faults, now 834).
         (Some(job), None) => {
             let analysed = pool.install(|| Analysed::run(job, options));
             let record = analysed.record();

@@ -606,8 +606,8 @@ fn clear_upper_vector_state() {
         fn zero_upper() {
             std::arch::x86_64::_mm256_zeroupper();
         }
-        // SAFETY: the CPU has AVX (checked above), all `vzeroupper` needs; it changes no
-        // value the compiler keeps in a register across the call.
+        // SAFETY: the CPU has AVX (checked above), all `vzeroupper` needs; it clears only
+        // vector registers, which are caller-saved, so none holds a value across the call.
         unsafe { zero_upper() }
     }
 }

@@ -518,3 +518,62 @@ fn the_readme_pipeline_script_streams_and_reads_back_by_id() {
     );
     assert!(text.starts_with("300 grasps, "), "{text}");
 }
+
+/// A run of one grasp writes its record by a path of its own (straight into the output):
+/// each file alone gives byte for byte the line it gives among others, with the same stderr
+/// line for an error record and the same exit status, indented or not.
+#[test]
+fn one_grasp_alone_is_written_as_in_a_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[[contact]]\nposition = [1, 0, 0]\nnormal = [-1, 0, 0]\n",
+    )
+    .unwrap();
+    let big = dir.path().join("big.toml");
+    // More than 48 columns: the SVD by faer.
+    let contacts: String = (0..40)
+        .map(|i| {
+            let a = i as f64 * 2.399_963;
+            let z = 1.0 - (i as f64 + 0.5) / 20.0;
+            let r = (1.0 - z * z).sqrt();
+            let (x, y) = (r * a.cos(), r * a.sin());
+            format!(
+                "[[contact]]\nposition = [{x}, {y}, {z}]\nnormal = [{}, {}, {}]\n",
+                -x, -y, -z
+            )
+        })
+        .collect();
+    std::fs::write(
+        &big,
+        format!("[defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n{contacts}"),
+    )
+    .unwrap();
+    let files = [root().join("grasps/bottle.toml"), big, bad];
+    let paths: Vec<&str> = files.iter().map(|p| p.to_str().unwrap()).collect();
+    for pretty in [false, true] {
+        let flags: &[&str] = if pretty {
+            &["analyze", "--pretty"]
+        } else {
+            &["analyze"]
+        };
+        let together = grasp_cmd().args(flags).args(&paths).output().unwrap();
+        let batch = String::from_utf8(together.stdout).unwrap();
+        let mut records = Vec::new();
+        let mut errors = Vec::new();
+        let mut worst = 0;
+        for path in &paths {
+            let alone = grasp_cmd().args(flags).arg(path).output().unwrap();
+            worst = worst.max(alone.status.code().unwrap());
+            records.push(String::from_utf8(alone.stdout).unwrap());
+            errors.push(String::from_utf8(alone.stderr).unwrap());
+        }
+        assert_eq!(batch, records.concat(), "pretty: {pretty}");
+        assert_eq!(String::from_utf8(together.stderr).unwrap(), errors.concat());
+        assert_eq!(together.status.code().unwrap(), worst);
+        // (The bad file is an error record with its line on stderr, exit status 2.)
+        assert!(records[2].contains("\"error\"") && errors[2].contains("bad.toml"));
+        assert_eq!(worst, 2);
+    }
+}
