@@ -270,6 +270,7 @@ pub(super) fn gram_add<const E: usize, const N: usize>(
 /// codes' modified Cholesky does, and the refinement on the unreduced system corrects the
 /// step. `None` only if `s` is not finite.
 #[allow(clippy::needless_range_loop)] // (the indices are the formula's)
+#[inline]
 pub(super) fn modified_cholesky<const E: usize>(
     s: &[[f64; E]; E],
     n: usize,
@@ -300,6 +301,7 @@ pub(super) fn modified_cholesky<const E: usize>(
 
 /// x with L Lᵀ x = b on the first n entries (the rest 0), L from [`modified_cholesky`].
 #[allow(clippy::needless_range_loop)]
+#[inline]
 pub(super) fn cholesky_solve<const E: usize>(
     l: &[[f64; E]; E],
     b: &[f64; E],

@@ -122,6 +122,62 @@ impl<const E: usize> Finger<E> {
             _ => ([0.0, 0.0, -1.0, 0.0], [-self.a_inv, 0.0, 0.0, 0.0], -1.0),
         })
     }
+
+    // The eliminated rows' products, their zero entries left out (the same values as
+    // through [`Finger::extra`]'s full rows, without multiplying by zeros).
+
+    /// F_j x.
+    #[inline]
+    fn f_dot(&self, j: usize, x: &V4) -> f64 {
+        if j == 0 {
+            self.g * x[2] + x[3]
+        } else {
+            -x[2]
+        }
+    }
+
+    /// K_j v.
+    #[inline]
+    fn k_dot(&self, j: usize, v: &V4) -> f64 {
+        if j == 0 {
+            2.0 * self.g * self.a_inv * v[0] - v[3]
+        } else {
+            -self.a_inv * v[0]
+        }
+    }
+
+    /// v − K_jᵀ c.
+    #[inline]
+    fn less_k(&self, j: usize, v: &mut V4, c: f64) {
+        if j == 0 {
+            v[0] -= 2.0 * self.g * self.a_inv * c;
+            v[3] += c;
+        } else {
+            v[0] -= -self.a_inv * c;
+        }
+    }
+
+    /// v − F_jᵀ c.
+    #[inline]
+    fn less_f(&self, j: usize, v: &mut V4, c: f64) {
+        if j == 0 {
+            v[2] -= self.g * c;
+            v[3] -= c;
+        } else {
+            v[2] += c;
+        }
+    }
+}
+
+/// W_s K_jᵀ of a finger (Q's column j).
+#[inline]
+fn w_k<const E: usize, const R: usize>(w: &Nt<R>, finger: &Finger<E>, j: usize) -> V4 {
+    let (k0, k3) = if j == 0 {
+        (2.0 * finger.g * finger.a_inv, -w.lp[3])
+    } else {
+        (-finger.a_inv, 0.0)
+    };
+    [w.m[0][0] * k0, w.m[1][0] * k0, w.m[2][0] * k0, k3]
 }
 
 /// W of the square block (its friction cone's matrix and its first torsion row's ω).
@@ -326,6 +382,27 @@ impl<const E: usize, const R: usize> Default for Soft<E, R> {
 impl<const E: usize, const R: usize> Soft<E, R> {
     /// Rows eliminated per contact.
     const X: usize = R - 4;
+    /// The margin program (E = 7); in the load program the square block's rows have no
+    /// shared variable (c_s = 0, and ĉ = (0, −1): the peak's row alone has t), so the
+    /// terms with c_s are left out there rather than multiplied by zero.
+    const MARGIN: bool = E > P;
+
+    /// ĉ = c_e − K c_s of a contact's eliminated rows.
+    #[inline]
+    fn chat(finger: &Finger<E>) -> [f64; EXTRA] {
+        if !Self::MARGIN {
+            return [0.0, -1.0];
+        }
+        let extra = finger.extra::<EXTRA>();
+        let c_s = finger.c_s();
+        std::array::from_fn(|j| {
+            if j < Self::X {
+                extra[j].2 - finger.k_dot(j, &c_s)
+            } else {
+                0.0
+            }
+        })
+    }
 
     fn fit(&mut self) {
         let k = self.fingers.len();
@@ -355,13 +432,12 @@ impl<const E: usize, const R: usize> Soft<E, R> {
         bz: &[f64; R],
     ) -> ([f64; EXTRA], V4, V4) {
         let x = Self::X;
-        let extra = finger.extra::<EXTRA>();
         let u = finger.d_inv_t(bx);
         let wu = w_square(w, &u);
         let bzs = [bz[0], bz[1], bz[2], bz[3]];
         let rho = std::array::from_fn(|j| {
             if j < x {
-                -dot4(&scaled.q[j], &wu) + dot4(&extra[j].1, &bzs) - bz[4 + j]
+                -dot4(&scaled.q[j], &wu) + finger.k_dot(j, &bzs) - bz[4 + j]
             } else {
                 0.0
             }
@@ -421,20 +497,30 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
             let zs = [z[0], z[1], z[2], z[3]];
             // Gᵀ z: −Dᵀ z_s − Fᵀ z_e on x; c_s · z_s + c_e · z_e on the shared variable.
             let mut r = finger.d_t(&[py[0] - zs[0], py[1] - zs[1], py[2] - zs[2], py[3] - zs[3]]);
-            rshared += dot4(&c_s, &zs);
+            if Self::MARGIN {
+                rshared += dot4(&c_s, &zs);
+            }
             let dx = finger.d(x);
             finger.pt_add(&dx, &mut ry);
             let mut out = *rz;
             for i in 0..ENTRIES {
-                out[i] = s[i] - dx[i] + c_s[i] * shared;
+                out[i] = if Self::MARGIN {
+                    s[i] - dx[i] + c_s[i] * shared
+                } else {
+                    s[i] - dx[i]
+                };
             }
             for j in 0..Self::X {
-                let (f, _, c_e) = extra[j];
-                for i in 0..ENTRIES {
-                    r[i] -= f[i] * z[4 + j];
+                let c_e = extra[j].2;
+                finger.less_f(j, &mut r, z[4 + j]);
+                let fx = s[4 + j] - finger.f_dot(j, x);
+                // (c_e = ct = 0 on the load's torsion row.)
+                if Self::MARGIN || j > 0 {
+                    rshared += c_e * z[4 + j];
+                    out[4 + j] = fx + c_e * shared;
+                } else {
+                    out[4 + j] = fx;
                 }
-                rshared += c_e * z[4 + j];
-                out[4 + j] = s[4 + j] - dot4(&f, x) + c_e * shared;
             }
             *rx = r;
             *rz = out;
@@ -470,7 +556,6 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
         let mut h = 0.0;
         let blocks = self.fingers.iter().zip(&self.w).zip(&mut self.scaled);
         for ((finger, w), scaled) in blocks {
-            let extra = finger.extra::<EXTRA>();
             // W_s P, row by row (W_s acts on P's rows as on a vector of the square rows).
             let mut wp = [[0.0; E]; ENTRIES];
             for e in 0..E {
@@ -489,7 +574,7 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
             }
             let mut q = [[0.0; ENTRIES]; EXTRA];
             for j in 0..x {
-                q[j] = w_square(w, &extra[j].1);
+                q[j] = w_k(w, finger, j);
             }
             let omega: [f64; EXTRA] =
                 std::array::from_fn(|j| if j < x { w.lp[4 + j] } else { 0.0 });
@@ -516,22 +601,20 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
             *scaled = Scaled { q, m_inv };
             // ĉ and M⁻¹ ĉ.
             let c_s = finger.c_s();
-            let chat: [f64; EXTRA] = std::array::from_fn(|j| {
-                if j < x {
-                    extra[j].2 - dot4(&extra[j].1, &c_s)
-                } else {
-                    0.0
-                }
-            });
+            let chat = Self::chat(finger);
             let mc: [f64; EXTRA] =
                 std::array::from_fn(|i| (0..x).map(|j| m_inv[i][j] * chat[j]).sum());
             h += (0..x).map(|j| chat[j] * mc[j]).sum::<f64>();
             // g += Pᵀ c_s + (W_s P)ᵀ Q M⁻¹ ĉ.
             let qmc: V4 = std::array::from_fn(|i| (0..x).map(|j| q[j][i] * mc[j]).sum());
             for e in 0..E {
-                g[e] += (0..ENTRIES)
-                    .map(|j| finger.p[j][e] * c_s[j] + wp[j][e] * qmc[j])
-                    .sum::<f64>();
+                g[e] += if Self::MARGIN {
+                    (0..ENTRIES)
+                        .map(|j| finger.p[j][e] * c_s[j] + wp[j][e] * qmc[j])
+                        .sum::<f64>()
+                } else {
+                    (0..ENTRIES).map(|j| wp[j][e] * qmc[j]).sum::<f64>()
+                };
             }
             // The Gram factor's rows L₂ L₁ W_s P.
             let mut rows = wp;
@@ -576,9 +659,14 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
         let mut r1 = -rhs.by;
         let mut r2 = rhs.bshared;
         let blocks = self.fingers.iter().zip(&self.w).zip(&self.scaled);
-        for (((finger, w), scaled), (bx, bz)) in blocks.zip(rhs.bx.iter().zip(&rhs.bz)) {
-            let extra = finger.extra::<EXTRA>();
+        let kept = out.dz.iter_mut();
+        for ((((finger, w), scaled), (bx, bz)), kept) in
+            blocks.zip(rhs.bx.iter().zip(&rhs.bz)).zip(kept)
+        {
             let (rho, u, wu) = Self::rho(finger, w, scaled, bx, bz);
+            // u and ρ kept in dz until the second pass, which writes dz over them.
+            kept[..ENTRIES].copy_from_slice(&u);
+            kept[ENTRIES..].copy_from_slice(&rho[..x]);
             let mr = Self::m_times(scaled, &rho);
             let mut t = wu;
             for j in 0..x {
@@ -591,10 +679,12 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
                 &[v[0] - bz[0], v[1] - bz[1], v[2] - bz[2], v[3] - bz[3]],
                 &mut r1,
             );
-            let c_s = finger.c_s();
-            r2 += dot4(&c_s, &u);
+            if Self::MARGIN {
+                r2 += dot4(&finger.c_s(), &u);
+            }
+            let chat = Self::chat(finger);
             for j in 0..x {
-                r2 -= (extra[j].2 - dot4(&extra[j].1, &c_s)) * mr[j];
+                r2 -= chat[j] * mr[j];
             }
         }
         let (dy, ds) = bordered.solve(&r1, r2);
@@ -610,15 +700,16 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
             .dx
             .iter_mut()
             .zip(out.dz.iter_mut().zip(out.wdz.iter_mut()));
-        for ((((finger, w), scaled), (bx, bz)), (dx, (dz, wdz))) in blocks.zip(outs) {
-            let extra = finger.extra::<EXTRA>();
+        for ((((finger, w), scaled), (_, bz)), (dx, (dz, wdz))) in blocks.zip(outs) {
             let c_s = finger.c_s();
-            let (rho, u, _) = Self::rho(finger, w, scaled, bx, bz);
+            let u = [dz[0], dz[1], dz[2], dz[3]];
+            let rho: [f64; EXTRA] = std::array::from_fn(|j| if j < x { dz[4 + j] } else { 0.0 });
+            let chat = Self::chat(finger);
             let py = finger.p_times(&dy);
             let wpy = w_square(w, &py);
             let rhs_e: [f64; EXTRA] = std::array::from_fn(|j| {
                 if j < x {
-                    dot4(&scaled.q[j], &wpy) + (extra[j].2 - dot4(&extra[j].1, &c_s)) * ds + rho[j]
+                    dot4(&scaled.q[j], &wpy) + chat[j] * ds + rho[j]
                 } else {
                     0.0
                 }
@@ -626,13 +717,17 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
             let dze = Self::m_times(scaled, &rhs_e);
             let mut dzs = [py[0] - u[0], py[1] - u[1], py[2] - u[2], py[3] - u[3]];
             for j in 0..x {
-                for i in 0..ENTRIES {
-                    dzs[i] -= extra[j].1[i] * dze[j];
-                }
+                finger.less_k(j, &mut dzs, dze[j]);
             }
             let wdzs = w_square(w, &dzs);
             let w2 = w_square(w, &wdzs);
-            *dx = finger.d_inv(&std::array::from_fn(|i| c_s[i] * ds - w2[i] - bz[i]));
+            *dx = finger.d_inv(&std::array::from_fn(|i| {
+                if Self::MARGIN {
+                    c_s[i] * ds - w2[i] - bz[i]
+                } else {
+                    -w2[i] - bz[i]
+                }
+            }));
             let mut z_out = [0.0; R];
             let mut wz_out = [0.0; R];
             z_out[..ENTRIES].copy_from_slice(&dzs);
@@ -667,7 +762,7 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
                 py[2] - dzs[2],
                 py[3] - dzs[3],
             ]);
-            let mut shared = dot4(&c_s, &dzs);
+            let mut shared = if Self::MARGIN { dot4(&c_s, &dzs) } else { 0.0 };
             let dx = &step.dx[i];
             let ddx = finger.d(dx);
             finger.pt_add(&ddx.map(|v| -v), &mut res.by);
@@ -676,17 +771,25 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
             let bz = &rhs.bz[i];
             let mut out = [0.0; R];
             for r in 0..ENTRIES {
-                out[r] = bz[r] - (-ddx[r] + c_s[r] * step.dshared - w2[r]);
+                out[r] = if Self::MARGIN {
+                    bz[r] - (-ddx[r] + c_s[r] * step.dshared - w2[r])
+                } else {
+                    bz[r] - (-ddx[r] - w2[r])
+                };
             }
             for j in 0..Self::X {
-                let (f, _, c_e) = extra[j];
-                for r in 0..ENTRIES {
-                    lhs[r] -= f[r] * dz[4 + j];
-                }
-                shared += c_e * dz[4 + j];
+                let c_e = extra[j].2;
+                finger.less_f(j, &mut lhs, dz[4 + j]);
                 let omega = w.lp[4 + j];
-                out[4 + j] =
-                    bz[4 + j] - (-dot4(&f, dx) + c_e * step.dshared - omega * (omega * dz[4 + j]));
+                let fdx = -finger.f_dot(j, dx);
+                // (c_e = ct = 0 on the load's torsion row.)
+                let lhs_e = if Self::MARGIN || j > 0 {
+                    shared += c_e * dz[4 + j];
+                    fdx + c_e * step.dshared
+                } else {
+                    fdx
+                };
+                out[4 + j] = bz[4 + j] - (lhs_e - omega * (omega * dz[4 + j]));
             }
             res.bx[i] = std::array::from_fn(|r| rhs.bx[i][r] - lhs[r]);
             res.bshared -= shared;
@@ -932,6 +1035,43 @@ mod tests {
             fingers(&map, &r, (0.0, 0.0), &mut load.fingers).unwrap();
             load.fit();
             newton_is_solved(&mut load, k, &mut next);
+        }
+    }
+
+    /// The eliminated rows' products written out (`f_dot`, `k_dot`, `less_f`, `less_k`,
+    /// `w_k`) are those of `Finger::extra`'s full rows, to the bit, on random fingers,
+    /// vectors and scalings.
+    #[test]
+    fn the_written_out_rows_are_the_full_rows() {
+        let mut next = uniform(31);
+        for _ in 0..500 {
+            let finger = Finger::<MARGIN_ROWS> {
+                p: [[0.0; MARGIN_ROWS]; ENTRIES],
+                a: 0.5 + next().abs(),
+                a_inv: 0.3 + next().abs(),
+                g: 0.1 + next().abs(),
+                c: next(),
+                ct: next(),
+            };
+            let v: V4 = std::array::from_fn(|_| next() * 10.0);
+            let c = next();
+            let mut cone = || {
+                let u: [f64; LOAD_CONE] = std::array::from_fn(|_| next());
+                let mut u = u.map(|x| x.abs() + 0.05);
+                u[0] += (u[1] * u[1] + u[2] * u[2]).sqrt();
+                u
+            };
+            let (w, _) = Nt::<LOAD_CONE>::at(&cone(), &cone()).unwrap();
+            for (j, (f, k, _)) in finger.extra::<EXTRA>().into_iter().enumerate() {
+                assert_eq!(finger.f_dot(j, &v), dot4(&f, &v));
+                assert_eq!(finger.k_dot(j, &v), dot4(&k, &v));
+                let (mut by_f, mut by_k) = (v, v);
+                finger.less_f(j, &mut by_f, c);
+                finger.less_k(j, &mut by_k, c);
+                assert_eq!(by_f, std::array::from_fn(|i| v[i] - f[i] * c));
+                assert_eq!(by_k, std::array::from_fn(|i| v[i] - k[i] * c));
+                assert_eq!(w_k(&w, &finger, j), w_square(&w, &k));
+            }
         }
     }
 
