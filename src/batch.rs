@@ -244,8 +244,9 @@ pub fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, rayon::ThreadPoolB
 }
 
 /// Apply `work` to every item on `pool`, `chunk` items at a time, and give the results to
-/// `sink` in input order. Memory holds one chunk of results; `sink`'s first error stops
-/// the run.
+/// `sink` in input order. While `sink` takes one chunk's results (on this thread: writing
+/// them out), the pool works on the next chunk, so memory holds two chunks of results.
+/// `sink`'s first error stops the run.
 pub fn for_each_ordered<T: Send, R: Send, E>(
     pool: &rayon::ThreadPool,
     items: impl IntoIterator<Item = T>,
@@ -255,16 +256,28 @@ pub fn for_each_ordered<T: Send, R: Send, E>(
 ) -> Result<(), E> {
     use rayon::prelude::*;
     let mut items = items.into_iter();
-    loop {
-        let part: Vec<T> = items.by_ref().take(chunk.max(1)).collect();
-        if part.is_empty() {
-            return Ok(());
-        }
-        let results: Vec<R> = pool.install(|| part.into_par_iter().map(&work).collect());
-        for r in results {
-            sink(r)?;
-        }
+    let mut part = || -> Vec<T> { items.by_ref().take(chunk.max(1)).collect() };
+    let work = &work;
+    let first = part();
+    let mut done: Vec<R> = pool.install(|| first.into_par_iter().map(work).collect());
+    // (A part is empty only when the items are.)
+    while !done.is_empty() {
+        let next = part();
+        let mut results = Vec::new();
+        let mut written = Ok(());
+        pool.in_place_scope(|scope| {
+            scope.spawn(|_| results = next.into_par_iter().map(work).collect());
+            for r in done.drain(..) {
+                written = sink(r);
+                if written.is_err() {
+                    break;
+                }
+            }
+        });
+        written?;
+        done = results;
     }
+    Ok(())
 }
 
 /// How inputs are read.
@@ -763,6 +776,45 @@ fn file_stem(p: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Results reach the sink in input order however the work is spread (chunks of 3 over
+    /// 20 items whose work takes uneven time, and every chunk size up to more than the
+    /// items), and the sink's first error ends the run: nothing after it is sunk.
+    #[test]
+    fn results_are_sunk_in_order_until_the_first_error() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let work = |i: u64| {
+            // (Later items are quicker, so that they finish first.)
+            std::thread::sleep(std::time::Duration::from_micros(20 * (20 - i)));
+            i * i
+        };
+        for chunk in [1, 3, 7, 20, 50] {
+            let mut seen = Vec::new();
+            let done: Result<(), ()> = for_each_ordered(&pool, 0..20u64, chunk, work, |r| {
+                seen.push(r);
+                Ok(())
+            });
+            assert_eq!(done, Ok(()));
+            assert_eq!(seen, (0..20u64).map(|i| i * i).collect::<Vec<_>>());
+            let mut seen = Vec::new();
+            let done = for_each_ordered(&pool, 0..20u64, chunk, work, |r| {
+                seen.push(r);
+                if r == 49 {
+                    Err(r)
+                } else {
+                    Ok(())
+                }
+            });
+            assert_eq!(done, Err(49));
+            assert_eq!(seen, (0..8u64).map(|i| i * i).collect::<Vec<_>>());
+        }
+        let none: Result<(), ()> =
+            for_each_ordered(&pool, std::iter::empty::<u64>(), 4, work, |_| Err(()));
+        assert_eq!(none, Ok(()));
+    }
 
     /// A file is read whole at every size up to the limit, and one over it is refused; a
     /// file whose size says 0 is read as a stream (a pseudo-file such as /proc's has
