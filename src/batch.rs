@@ -590,6 +590,42 @@ impl Analysed {
         }
     }
 
+    /// [`Analysed::run`] for a grasp alone in its run, on the pool: when its map is large
+    /// (more than [`HEAD_APART`] columns), its report's head ([`crate::report::Head`]: the
+    /// contacts, G, its singular values; most of the bytes) is serialised on a second
+    /// thread while the rest of the analysis is solved, and given back as JSON.
+    fn run_alone(job: Job, options: &Options, pretty: bool) -> (Analysed, Option<Vec<u8>>) {
+        let loaded = job.load(&options.settings);
+        let (source, id) = (loaded.source, loaded.id);
+        let staged = loaded
+            .result
+            .and_then(|grasp| crate::grasp_map_of(&grasp, options).map(|m| (grasp, m)));
+        let (grasp, (map, rank)) = match staged {
+            Ok(staged) => staged,
+            Err(e) => {
+                let result = Err(e);
+                return (Analysed { source, id, result }, None);
+            }
+        };
+        let (head, findings) = if map.columns() > HEAD_APART {
+            // (The analysis on this thread, the head for the other to take.)
+            let (findings, head) = rayon::join(
+                || crate::analyze_map(&grasp, &map, &rank, options),
+                || {
+                    let head = crate::report::Head::new(&source, &grasp, &map, &rank);
+                    // (Room for 1,024 contacts' head takes 4 doublings from here.)
+                    let mut bytes = Vec::with_capacity(64 << 10);
+                    write_json(&mut bytes, &head, pretty).ok().map(|()| bytes)
+                },
+            );
+            (head, findings)
+        } else {
+            (None, crate::analyze_map(&grasp, &map, &rank, options))
+        };
+        let result = findings.map(|f| (grasp, f.with(map, rank)));
+        (Analysed { source, id, result }, head)
+    }
+
     /// Its JSON record.
     pub fn record(&self) -> Record<'_> {
         match &self.result {
@@ -625,16 +661,23 @@ pub fn analyze(
     match (jobs.next(), jobs.next()) {
         // One grasp: its record goes straight into `out`. A large grasp's report is most
         // of a megabyte (1,024 contacts: 0.8 MB), which would otherwise be written whole
-        // into fresh memory first (the process then took 1,054 page faults, now 834).
+        // into fresh memory first (the process then took 1,054 page faults, now 834). Its
+        // head, most of those bytes, is written on the pool's other thread while the
+        // closure is solved (`run_alone`: at 1,024 contacts, 13.2 -> 10.8 ms a process).
         (Some(job), None) => {
-            let analysed = pool.install(|| Analysed::run(job, options));
+            let (analysed, head) = pool.install(|| Analysed::run_alone(job, options, pretty));
             let record = analysed.record();
             human(record.human());
             // (Through a buffer of its own: the serialiser's many small writes then stay
             // out of `out`'s dynamic calls.)
             use io::Write as _;
             let mut buffered = io::BufWriter::with_capacity(1 << 16, &mut *out);
-            write_json(&mut buffered, &record, pretty)?;
+            match (&record, head) {
+                (Record::Report(report), Some(head)) => {
+                    write_joined(&mut buffered, &head, &report.tail, pretty)?
+                }
+                _ => write_json(&mut buffered, &record, pretty)?,
+            }
             buffered.write_all(b"\n")?;
             buffered.flush()?;
         }
@@ -665,8 +708,30 @@ pub fn analyze(
     })
 }
 
+/// Maps of more columns than this (more than 16 point contacts, or 12 soft fingers: as
+/// many as take faer's SVD) have their report's head written apart when alone in a run.
+const HEAD_APART: usize = 48;
+
+/// The object `head` (its JSON, from [`write_json`]) continued by the fields of `tail`:
+/// what one object of both serialises to (`Report` flattens the two), byte for byte.
+fn write_joined(
+    mut out: impl io::Write,
+    head: &[u8],
+    tail: &crate::report::Tail<'_>,
+    pretty: bool,
+) -> io::Result<()> {
+    // An object ends `}` (`\n}` indented) and begins `{` (`{\n`); fields are parted by `,`
+    // (`,\n`): the same for the top level's fields whichever object they are in.
+    let (end, begin) = if pretty { (2, 2) } else { (1, 1) };
+    let mut tail_bytes = Vec::new();
+    write_json(&mut tail_bytes, tail, pretty)?;
+    out.write_all(&head[..head.len() - end])?;
+    out.write_all(if pretty { b",\n" } else { b"," })?;
+    out.write_all(&tail_bytes[begin..])
+}
+
 /// One record's JSON on `out`, indented if `pretty`.
-fn write_json(out: impl io::Write, record: &Record<'_>, pretty: bool) -> io::Result<()> {
+fn write_json(out: impl io::Write, record: &impl serde::Serialize, pretty: bool) -> io::Result<()> {
     let written = if pretty {
         serde_json::to_writer_pretty(out, record)
     } else {

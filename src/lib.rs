@@ -85,11 +85,57 @@ pub fn load_at(
 
 /// Analyse a validated grasp.
 pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
-    let settings = &options.settings;
+    let (map, rank) = grasp_map_of(grasp, options)?;
+    let findings = analyze_map(grasp, &map, &rank, options)?;
+    Ok(findings.with(map, rank))
+}
+
+/// The first stage of [`analyze`]: the grasp map and its rank (all that a report's head,
+/// [`report::Head`], needs).
+pub fn grasp_map_of(
+    grasp: &Grasp,
+    options: &Options,
+) -> Result<(grasp_map::GraspMap, grasp_map::Rank), Error> {
     let map = grasp_map::GraspMap::new(grasp)?;
-    let rank = grasp_map::rank(&map, settings);
-    let closure = closure::closure(&map, &rank, settings)?;
-    let loads = loads::loads(grasp, &map, &rank, closure.force_closure(), settings)?;
+    let rank = grasp_map::rank(&map, &options.settings);
+    Ok((map, rank))
+}
+
+/// What [`analyze`] finds after the map, before it is put with it.
+#[derive(Debug)]
+pub struct Findings {
+    closure: closure::Closure,
+    loads: Vec<loads::Hold>,
+    quality: Option<quality::Quality>,
+    friction: Option<friction::Friction>,
+    robust: Option<robust::Robust>,
+}
+
+impl Findings {
+    /// The whole analysis, with the map and rank they were found on.
+    pub fn with(self, map: grasp_map::GraspMap, rank: grasp_map::Rank) -> Analysis {
+        Analysis {
+            map,
+            rank,
+            closure: self.closure,
+            loads: self.loads,
+            quality: self.quality,
+            friction: self.friction,
+            robust: self.robust,
+        }
+    }
+}
+
+/// The second stage of [`analyze`], on the map and rank of [`grasp_map_of`].
+pub fn analyze_map(
+    grasp: &Grasp,
+    map: &grasp_map::GraspMap,
+    rank: &grasp_map::Rank,
+    options: &Options,
+) -> Result<Findings, Error> {
+    let settings = &options.settings;
+    let closure = closure::closure(map, rank, settings)?;
+    let loads = loads::loads(grasp, map, rank, closure.force_closure(), settings)?;
     let quality = options.quality.as_ref().map(|request| {
         // Where W is thinnest when the grasp is open: the unresisted wrench, else the
         // margin program's (unchecked) dual direction, in normalised coordinates.
@@ -103,8 +149,8 @@ pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
             closure::Verdict::Closed { .. } => None,
         };
         quality::quality(
-            &map,
-            &grasp_map::singular_values_l(&map),
+            map,
+            &grasp_map::singular_values_l(map),
             closure.force_closure(),
             weak.as_deref(),
             request,
@@ -113,7 +159,7 @@ pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
     });
     let friction = options
         .friction
-        .then(|| friction::min_friction(&map, &rank, settings))
+        .then(|| friction::min_friction(map, rank, settings))
         .transpose()?;
     let robust = grasp
         .uncertainty
@@ -129,9 +175,7 @@ pub fn analyze(grasp: &Grasp, options: &Options) -> Result<Analysis, Error> {
             )
         })
         .transpose()?;
-    Ok(Analysis {
-        map,
-        rank,
+    Ok(Findings {
         closure,
         loads,
         quality,

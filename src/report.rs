@@ -16,6 +16,7 @@ use crate::contact::Space;
 use crate::error::{Error, ErrorKind};
 use crate::friction::FrictionReason;
 use crate::geometry::Shape;
+use crate::grasp_map::{GraspMap, Rank};
 use crate::loads::{Hold, LoadReason};
 use crate::model::{Grasp, Id, Origin};
 use crate::quality::{Epsilon, Quality};
@@ -41,8 +42,19 @@ impl Record<'_> {
     }
 }
 
+/// An analysed grasp's record: its head, then its tail, as one JSON object.
 #[derive(Debug, Serialize)]
 pub struct Report<'a> {
+    #[serde(flatten)]
+    pub head: Head<'a>,
+    #[serde(flatten)]
+    pub tail: Tail<'a>,
+}
+
+/// A report's fields up to its singular values: what the grasp and its map decide, before
+/// any program is solved (a large grasp's report is mostly these: its contacts and G).
+#[derive(Debug, Serialize)]
+pub struct Head<'a> {
     pub schema_version: u32,
     pub source: &'a str,
     /// A JSON Lines record's `id`, echoed.
@@ -59,6 +71,11 @@ pub struct Report<'a> {
     pub grasp_map: Rows<'a>,
     pub rank: usize,
     pub singular_values: &'a [f64],
+}
+
+/// A report's fields from `force_closure` on: the verdict and whatever else was asked.
+#[derive(Debug, Serialize)]
+pub struct Tail<'a> {
     pub force_closure: bool,
     pub closure: ClosureRecord<'a>,
     pub loads: Vec<LoadRecord<'a>>,
@@ -380,7 +397,16 @@ pub fn error_kind_name(kind: ErrorKind) -> &'static str {
 impl<'a> Report<'a> {
     /// The report of an analysed grasp.
     pub fn new(source: &'a str, grasp: &'a Grasp, analysis: &'a Analysis) -> Self {
-        let map = &analysis.map;
+        Report {
+            head: Head::new(source, grasp, &analysis.map, &analysis.rank),
+            tail: Tail::new(grasp, analysis),
+        }
+    }
+}
+
+impl<'a> Head<'a> {
+    /// The head of a grasp's report, from its map and rank.
+    pub fn new(source: &'a str, grasp: &'a Grasp, map: &'a GraspMap, rank: &'a Rank) -> Self {
         let d = grasp.space.dim();
         let contacts = grasp
             .contacts
@@ -410,6 +436,26 @@ impl<'a> Report<'a> {
                 normal_from: matches!(c.origin, Some(Origin::SurfaceNormal)).then_some("surface"),
             })
             .collect();
+        Head {
+            schema_version: SCHEMA_VERSION,
+            source,
+            id: grasp.id.as_ref().map(IdRecord),
+            name: grasp.name.as_deref(),
+            space: space_name(grasp.space),
+            wrench_dim: map.wrench_dim(),
+            characteristic_length: map.length,
+            shape: grasp.shape.as_ref().map(ShapeRecord::new),
+            contacts,
+            grasp_map: Rows(&map.g),
+            rank: rank.rank,
+            singular_values: &rank.singular_values,
+        }
+    }
+}
+
+impl<'a> Tail<'a> {
+    /// The rest of an analysed grasp's report.
+    pub fn new(grasp: &'a Grasp, analysis: &'a Analysis) -> Self {
         let closure = &analysis.closure;
         let (internal_force, unresisted_wrench, reason) = match &closure.verdict {
             Verdict::Closed { internal_force } => (Some(internal_force.as_slice()), None, None),
@@ -448,19 +494,7 @@ impl<'a> Report<'a> {
                 }
             })
             .collect();
-        Report {
-            schema_version: SCHEMA_VERSION,
-            source,
-            id: grasp.id.as_ref().map(IdRecord),
-            name: grasp.name.as_deref(),
-            space: space_name(grasp.space),
-            wrench_dim: map.wrench_dim(),
-            characteristic_length: map.length,
-            shape: grasp.shape.as_ref().map(ShapeRecord::new),
-            contacts,
-            grasp_map: Rows(&map.g),
-            rank: analysis.rank.rank,
-            singular_values: &analysis.rank.singular_values,
+        Tail {
             force_closure: closure.force_closure(),
             closure: ClosureRecord {
                 margin: closure.margin,

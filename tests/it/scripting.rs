@@ -547,24 +547,31 @@ fn one_grasp_alone_is_written_as_in_a_batch() {
         .collect();
     std::fs::write(
         &big,
-        format!("[defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n{contacts}"),
+        format!(
+            "name = \"sphere\"\n[defaults]\ntype = \"point-with-friction\"\nmu = 0.5\n{contacts}\
+             [[load]]\nmass = 2.0\n"
+        ),
     )
     .unwrap();
     let files = [root().join("grasps/bottle.toml"), big, bad];
     let paths: Vec<&str> = files.iter().map(|p| p.to_str().unwrap()).collect();
-    for pretty in [false, true] {
-        let flags: &[&str] = if pretty {
-            &["analyze", "--pretty"]
-        } else {
-            &["analyze"]
-        };
-        let together = grasp_cmd().args(flags).args(&paths).output().unwrap();
+    // (Alone, a map that large has its report's head written on a thread of its own, then
+    // joined to the rest: the same bytes as the record written whole.)
+    for (pretty, friction) in [(false, false), (true, false), (false, true), (true, true)] {
+        let mut flags = vec!["analyze"];
+        if pretty {
+            flags.push("--pretty");
+        }
+        if friction {
+            flags.push("--friction");
+        }
+        let together = grasp_cmd().args(&flags).args(&paths).output().unwrap();
         let batch = String::from_utf8(together.stdout).unwrap();
         let mut records = Vec::new();
         let mut errors = Vec::new();
         let mut worst = 0;
         for path in &paths {
-            let alone = grasp_cmd().args(flags).arg(path).output().unwrap();
+            let alone = grasp_cmd().args(&flags).arg(path).output().unwrap();
             worst = worst.max(alone.status.code().unwrap());
             records.push(String::from_utf8(alone.stdout).unwrap());
             errors.push(String::from_utf8(alone.stderr).unwrap());
