@@ -722,12 +722,31 @@ fn write_joined(
 ) -> io::Result<()> {
     // An object ends `}` (`\n}` indented) and begins `{` (`{\n`); fields are parted by `,`
     // (`,\n`): the same for the top level's fields whichever object they are in.
-    let (end, begin) = if pretty { (2, 2) } else { (1, 1) };
-    let mut tail_bytes = Vec::new();
-    write_json(&mut tail_bytes, tail, pretty)?;
-    out.write_all(&head[..head.len() - end])?;
+    let brace = if pretty { 2 } else { 1 };
+    out.write_all(&head[..head.len().saturating_sub(brace)])?;
     out.write_all(if pretty { b",\n" } else { b"," })?;
-    out.write_all(&tail_bytes[begin..])
+    write_json(Skip { out, bytes: brace }, tail, pretty)
+}
+
+/// A writer that drops the first `bytes` bytes written to it.
+struct Skip<W> {
+    out: W,
+    bytes: usize,
+}
+
+impl<W: io::Write> io::Write for Skip<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let dropped = self.bytes.min(buf.len());
+        self.bytes -= dropped;
+        if dropped == buf.len() {
+            return Ok(dropped);
+        }
+        Ok(dropped + self.out.write(&buf[dropped..])?)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
 }
 
 /// One record's JSON on `out`, indented if `pretty`.
@@ -841,6 +860,25 @@ fn file_stem(p: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `Skip` drops exactly its first bytes however the writes are cut.
+    #[test]
+    fn skip_drops_its_first_bytes() {
+        use std::io::Write as _;
+        let text = b"{\n  \"a\": 1\n}";
+        for bytes in 0..4 {
+            for cut in 1..text.len() {
+                let mut skip = Skip {
+                    out: Vec::new(),
+                    bytes,
+                };
+                for piece in text.chunks(cut) {
+                    skip.write_all(piece).unwrap();
+                }
+                assert_eq!(skip.out, &text[bytes..], "{bytes} {cut}");
+            }
+        }
+    }
 
     /// Results reach the sink in input order however the work is spread (chunks of 3 over
     /// 20 items whose work takes uneven time, and every chunk size up to more than the
