@@ -246,7 +246,8 @@ pub fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, rayon::ThreadPoolB
 /// Apply `work` to every item on `pool`, `chunk` items at a time, and give the results to
 /// `sink` in input order. While `sink` takes one chunk's results (on this thread: writing
 /// them out), the pool works on the next chunk, so memory holds two chunks of results.
-/// `sink`'s first error stops the run.
+/// `sink`'s first error stops the run, and the chunk in work with it: items not yet begun
+/// are skipped (a reader that closes the pipe after one line waits for no more work).
 pub fn for_each_ordered<T: Send, R: Send, E>(
     pool: &rayon::ThreadPool,
     items: impl IntoIterator<Item = T>,
@@ -255,21 +256,29 @@ pub fn for_each_ordered<T: Send, R: Send, E>(
     mut sink: impl FnMut(R) -> Result<(), E>,
 ) -> Result<(), E> {
     use rayon::prelude::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
     let mut items = items.into_iter();
     let mut part = || -> Vec<T> { items.by_ref().take(chunk.max(1)).collect() };
-    let work = &work;
+    let stop = AtomicBool::new(false);
+    let run = |part: Vec<T>| -> Vec<Option<R>> {
+        part.into_par_iter()
+            .map(|item| (!stop.load(Ordering::Relaxed)).then(|| work(item)))
+            .collect()
+    };
     let first = part();
-    let mut done: Vec<R> = pool.install(|| first.into_par_iter().map(work).collect());
-    // (A part is empty only when the items are.)
+    let mut done = pool.install(|| run(first));
+    // (A part is empty only when the items are; a result is missing only once the sink
+    // has failed, and then the run ends before it is reached.)
     while !done.is_empty() {
         let next = part();
         let mut results = Vec::new();
         let mut written = Ok(());
         pool.in_place_scope(|scope| {
-            scope.spawn(|_| results = next.into_par_iter().map(work).collect());
-            for r in done.drain(..) {
+            scope.spawn(|_| results = run(next));
+            for r in done.drain(..).flatten() {
                 written = sink(r);
                 if written.is_err() {
+                    stop.store(true, Ordering::Relaxed);
                     break;
                 }
             }
@@ -917,6 +926,20 @@ mod tests {
         let none: Result<(), ()> =
             for_each_ordered(&pool, std::iter::empty::<u64>(), 4, work, |_| Err(()));
         assert_eq!(none, Ok(()));
+        // The chunk in work when the sink fails is cut short: of its ten slow items (20 ms
+        // each, 100 ms of work on two threads) only those already begun are done, not all.
+        let begun = std::sync::atomic::AtomicUsize::new(0);
+        let slow = |i: u64| {
+            begun.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            if i >= 10 {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            i
+        };
+        let failed = for_each_ordered(&pool, 0..30u64, 10, slow, |_| Err(()));
+        assert_eq!(failed, Err(()));
+        let begun = begun.into_inner();
+        assert!((10..20).contains(&begun), "{begun} items begun");
     }
 
     /// A file is read whole at every size up to the limit, and one over it is refused; a
