@@ -600,9 +600,10 @@ impl Analysed {
     }
 
     /// [`Analysed::run`] for a grasp alone in its run, on the pool: when its map is large
-    /// (more than [`HEAD_APART`] columns), its report's head ([`crate::report::Head`]: the
-    /// contacts, G, its singular values; most of the bytes) is serialised on a second
-    /// thread while the rest of the analysis is solved, and given back as JSON.
+    /// (more than [`HEAD_APART`] columns) and the pool has two threads or more, its report's
+    /// head ([`crate::report::Head`]: the contacts, G, its singular values; most of the
+    /// bytes) is serialised on a second thread while the rest of the analysis is solved,
+    /// and given back as JSON.
     fn run_alone(job: Job, options: &Options, pretty: bool) -> (Analysed, Option<Vec<u8>>) {
         let loaded = job.load(&options.settings);
         let (source, id) = (loaded.source, loaded.id);
@@ -616,7 +617,9 @@ impl Analysed {
                 return (Analysed { source, id, result }, None);
             }
         };
-        let (head, findings) = if map.columns() > HEAD_APART {
+        // (With one thread the head would only wait in memory: it is then written as usual.)
+        let apart = map.columns() > HEAD_APART && rayon::current_num_threads() > 1;
+        let (head, findings) = if apart {
             // (The analysis on this thread, the head for the other to take.)
             let (findings, head) = rayon::join(
                 || crate::analyze_map(&grasp, &map, &rank, options),
