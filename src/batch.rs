@@ -605,36 +605,32 @@ impl Analysed {
     /// bytes) is serialised on a second thread while the rest of the analysis is solved,
     /// and given back as JSON.
     fn run_alone(job: Job, options: &Options, pretty: bool) -> (Analysed, Option<Vec<u8>>) {
-        let loaded = job.load(&options.settings);
-        let (source, id) = (loaded.source, loaded.id);
-        let staged = loaded
-            .result
-            .and_then(|grasp| crate::grasp_map_of(&grasp, options).map(|m| (grasp, m)));
-        let (grasp, (map, rank)) = match staged {
-            Ok(staged) => staged,
-            Err(e) => {
-                let result = Err(e);
-                return (Analysed { source, id, result }, None);
-            }
-        };
-        // (With one thread the head would only wait in memory: it is then written as usual.)
-        let apart = map.columns() > HEAD_APART && rayon::current_num_threads() > 1;
-        let (head, findings) = if apart {
-            // (The analysis on this thread, the head for the other to take.)
-            let (findings, head) = rayon::join(
-                || crate::analyze_map(&grasp, &map, &rank, options),
-                || {
-                    let head = crate::report::Head::new(&source, &grasp, &map, &rank);
-                    // (Room for 1,024 contacts' head takes 4 doublings from here.)
-                    let mut bytes = Vec::with_capacity(64 << 10);
-                    write_json(&mut bytes, &head, pretty).ok().map(|()| bytes)
-                },
-            );
-            (head, findings)
-        } else {
-            (None, crate::analyze_map(&grasp, &map, &rank, options))
-        };
-        let result = findings.map(|f| (grasp, f.with(map, rank)));
+        let Loaded {
+            source, id, result, ..
+        } = job.load(&options.settings);
+        let mut head = None;
+        let result = result.and_then(|grasp| {
+            let (map, rank) = crate::grasp_map_of(&grasp, options)?;
+            // (With one thread the head would only wait in memory: it is then written as
+            // usual.)
+            let findings = if map.columns() > HEAD_APART && rayon::current_num_threads() > 1 {
+                // (The analysis on this thread, the head for the other to take.)
+                let (findings, bytes) = rayon::join(
+                    || crate::analyze_map(&grasp, &map, &rank, options),
+                    || {
+                        let head = crate::report::Head::new(&source, &grasp, &map, &rank);
+                        // (Room for 1,024 contacts' head takes 4 doublings from here.)
+                        let mut bytes = Vec::with_capacity(64 << 10);
+                        write_json(&mut bytes, &head, pretty).ok().map(|()| bytes)
+                    },
+                );
+                head = bytes;
+                findings
+            } else {
+                crate::analyze_map(&grasp, &map, &rank, options)
+            };
+            Ok((grasp, findings?.with(map, rank)))
+        });
         (Analysed { source, id, result }, head)
     }
 
