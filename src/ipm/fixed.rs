@@ -509,6 +509,15 @@ pub(super) trait Shape<const E: usize, const N: usize, const R: usize> {
     /// rest (a load's row under the peak) come after every contact's block, row by row.
     const CONTACT_ROWS: usize;
 
+    /// Mehrotra's centring σ from the affine step's gap ratio r ∈ [0, 1]: the usual r³. The
+    /// load programs take r^1.5, which took fewer iterations on the mean over families of
+    /// random loads; margins took more with it where μ spans four decades (README,
+    /// "Choices").
+    #[inline]
+    fn centring(ratio: f64) -> f64 {
+        ratio.powi(3)
+    }
+
     fn count(&self) -> usize;
     /// b of the equality rows, as [`Shape::residual`] measures them.
     fn b(&self) -> SVector<f64, E>;
@@ -753,7 +762,7 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
             .zip(&affine.wdz)
             .map(|((l, ds), dz)| dot(&axpy(l, alpha_a, ds), &axpy(l, alpha_a, dz)))
             .sum();
-        let centring = (affine_gap / gap).clamp(0.0, 1.0).powi(3);
+        let centring = S::centring((affine_gap / gap).clamp(0.0, 1.0));
 
         // Corrector: λ∘λ + (W⁻¹ds)∘(W dz) − σμe, all over λ; bz = −rz − W dc.
         let target = centring * mu;
@@ -813,6 +822,10 @@ pub(super) fn solve<const E: usize, const N: usize, const R: usize, S: Shape<E, 
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
+    use crate::grasp_map::{rank, GraspMap, Rank};
+    use crate::loads::load_program;
+    use crate::program::DEDICATED;
+    use crate::settings::Settings;
 
     /// A seeded xorshift stream, uniform on [−1, 1).
     pub(in crate::ipm) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
@@ -822,6 +835,65 @@ pub(super) mod tests {
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         }
+    }
+
+    /// Solves the load programs of seeded random grasps (3 … 8 contacts of `kind` in the cube
+    /// [−1, 1]³, normals toward its centre give or take 0.15, μ in [0.1, 1.5], γ in
+    /// [0.005, 0.3]) under random loads with `load`, where the general dedicated solver finds
+    /// an optimum, until `count` are solved; every one must be solved, to its peak within
+    /// 1e-8. Returns the mean iterations.
+    pub(in crate::ipm) fn random_loads(
+        kind: &str,
+        count: usize,
+        load: impl Fn(&GraspMap, &Rank, &[f64], &SolverSettings) -> Option<Result<Solution, Failure>>,
+    ) -> f64 {
+        let settings = Settings::default();
+        let mut next = uniform(0x5eed);
+        let (mut solved, mut iterations) = (0, 0);
+        while solved < count {
+            let k = 3 + (3.0 * (next() + 1.0)) as usize;
+            let mut text = String::new();
+            for _ in 0..k {
+                let p: V3 = std::array::from_fn(|_| next());
+                let n = std::array::from_fn::<f64, 3, _>(|i| -p[i] + 0.15 * next());
+                let (mu, gamma) = (0.8 + 0.7 * next(), 0.1525 + 0.1475 * next());
+                text += &format!(
+                    "[[contact]]\ntype = \"{kind}\"\nmu = {mu}\ngamma = {gamma}\n\
+                     position = {p:?}\nnormal = {n:?}\n"
+                );
+            }
+            if kind != "soft-finger" {
+                text = text
+                    .lines()
+                    .filter(|l| !l.starts_with("gamma"))
+                    .map(|l| format!("{l}\n"))
+                    .collect();
+            }
+            let g = crate::input::parse_grasp(&text, &settings).unwrap();
+            let map = GraspMap::new(&g).unwrap();
+            let r = rank(&map, &settings);
+            let w = map.intrinsic_wrench(&std::array::from_fn::<f64, 6, _>(|_| next()), None);
+            let unit: Vec<f64> = (&w / w.norm()).iter().copied().collect();
+            if r.rank != P {
+                continue;
+            }
+            let Some((_, prog)) = load_program(&map, &r, &unit, &vec![None; k], 1.0, DEDICATED)
+            else {
+                continue;
+            };
+            let Ok(theirs) = super::super::solve(&prog, &settings.solver) else {
+                continue;
+            };
+            if theirs.status != Status::Solved {
+                continue;
+            }
+            let ours = load(&map, &r, &unit, &settings.solver).unwrap().unwrap();
+            let (t, want) = (ours.x[map.columns()], theirs.x[map.columns()]);
+            assert!((t - want).abs() <= 1e-8 * want, "{t} {want}\n{text}");
+            solved += 1;
+            iterations += ours.iterations;
+        }
+        iterations as f64 / count as f64
     }
 
     /// A shape's reduced solve is the Newton system's solution: at random points inside the

@@ -443,6 +443,10 @@ impl Shape<P, 3, LOAD_CONE> for Load {
     const NAME: &'static str = "point contacts, load";
     const CONTACT_ROWS: usize = 3;
 
+    fn centring(ratio: f64) -> f64 {
+        ratio * ratio.sqrt()
+    }
+
     fn count(&self) -> usize {
         self.contacts.len()
     }
@@ -951,6 +955,14 @@ mod tests {
             let (t, want) = (ours.x[m], theirs.x[m]);
             assert!((t - want).abs() < 1e-9 * want, "{t} {want}");
         }
+    }
+
+    /// Random loads are solved in 11.2 iterations on the mean (with the usual r³ centring,
+    /// 12.3: README, "Choices").
+    #[test]
+    fn random_loads_take_few_iterations() {
+        let mean = super::super::fixed::tests::random_loads("point-with-friction", 80, load);
+        assert!(mean < 11.8, "{mean}");
     }
 
     /// Each shape's reduced solve is the Newton system's solution: at random points inside

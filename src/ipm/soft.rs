@@ -460,6 +460,14 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
     };
     const CONTACT_ROWS: usize = MARGIN_CONE;
 
+    fn centring(ratio: f64) -> f64 {
+        if Self::MARGIN {
+            ratio.powi(3)
+        } else {
+            ratio * ratio.sqrt()
+        }
+    }
+
     fn count(&self) -> usize {
         self.fingers.len()
     }
@@ -903,7 +911,7 @@ pub fn load(
 
 #[cfg(test)]
 mod tests {
-    use super::super::fixed::tests::{newton_is_solved, uniform};
+    use super::super::fixed::tests::{newton_is_solved, random_loads, uniform};
     use super::*;
     use crate::closure::margin_program;
     use crate::grasp_map::rank;
@@ -1143,6 +1151,14 @@ mod tests {
             let theirs = super::super::solve(&prog, &settings).unwrap();
             assert!((ours.x[m] - theirs.x[m]).abs() < 1e-9 * theirs.x[m]);
         }
+    }
+
+    /// Random loads are solved in 11.8 iterations on the mean (with the usual r³ centring,
+    /// 13.3: README, "Choices").
+    #[test]
+    fn random_loads_take_few_iterations() {
+        let mean = random_loads("soft-finger", 80, load);
+        assert!(mean < 12.5, "{mean}");
     }
 
     #[test]
