@@ -210,6 +210,14 @@ pub(super) fn max_step<const R: usize>(
     alpha
 }
 
+/// The load programs' centring σ = r^1.5 ([`Shape::centring`]): it took fewer iterations
+/// on the mean over families of random loads; margins took more with it where μ spans four
+/// decades, so they keep r³ (README, "Choices").
+#[inline]
+pub(super) fn load_centring(ratio: f64) -> f64 {
+    ratio * ratio.sqrt()
+}
+
 /// max(a, b), NaN if either is (`f64::max` drops a NaN).
 #[inline]
 pub(super) fn nan_max(a: f64, b: f64) -> f64 {
@@ -509,10 +517,8 @@ pub(super) trait Shape<const E: usize, const N: usize, const R: usize> {
     /// rest (a load's row under the peak) come after every contact's block, row by row.
     const CONTACT_ROWS: usize;
 
-    /// Mehrotra's centring σ from the affine step's gap ratio r ∈ [0, 1]: the usual r³. The
-    /// load programs take r^1.5, which took fewer iterations on the mean over families of
-    /// random loads; margins took more with it where μ spans four decades (README,
-    /// "Choices").
+    /// Mehrotra's centring σ from the affine step's gap ratio r ∈ [0, 1]: the usual r³; the
+    /// load programs take [`load_centring`].
     #[inline]
     fn centring(ratio: f64) -> f64 {
         ratio.powi(3)
@@ -857,17 +863,15 @@ pub(super) mod tests {
                 let p: V3 = std::array::from_fn(|_| next());
                 let n = std::array::from_fn::<f64, 3, _>(|i| -p[i] + 0.15 * next());
                 let (mu, gamma) = (0.8 + 0.7 * next(), 0.1525 + 0.1475 * next());
+                let torsion = if kind == "soft-finger" {
+                    format!("gamma = {gamma}\n")
+                } else {
+                    String::new()
+                };
                 text += &format!(
-                    "[[contact]]\ntype = \"{kind}\"\nmu = {mu}\ngamma = {gamma}\n\
+                    "[[contact]]\ntype = \"{kind}\"\nmu = {mu}\n{torsion}\
                      position = {p:?}\nnormal = {n:?}\n"
                 );
-            }
-            if kind != "soft-finger" {
-                text = text
-                    .lines()
-                    .filter(|l| !l.starts_with("gamma"))
-                    .map(|l| format!("{l}\n"))
-                    .collect();
             }
             let g = crate::input::parse_grasp(&text, &settings).unwrap();
             let map = GraspMap::new(&g).unwrap();

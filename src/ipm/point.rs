@@ -14,8 +14,8 @@
 //! parent's; unit tests compare the programs row by row.
 
 use super::fixed::{
-    dot, dot3, gram_add, head, leading_cholesky, mul3, nan_max, power_of_two_above, solve, sub,
-    with_work, InnerRows, Leading, Nt, Rhs, Shape, Step, Vectors, M3, P, V3,
+    dot, dot3, gram_add, head, leading_cholesky, load_centring, mul3, nan_max, power_of_two_above,
+    solve, sub, with_work, InnerRows, Leading, Nt, Rhs, Shape, Step, Vectors, M3, P, V3,
 };
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
@@ -444,7 +444,7 @@ impl Shape<P, 3, LOAD_CONE> for Load {
     const CONTACT_ROWS: usize = 3;
 
     fn centring(ratio: f64) -> f64 {
-        ratio * ratio.sqrt()
+        load_centring(ratio)
     }
 
     fn count(&self) -> usize {

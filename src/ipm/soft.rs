@@ -19,8 +19,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::fixed::{
-    cholesky_solve, dot, gram_add, modified_cholesky, mul3, nan_max, power_of_two_above, solve,
-    with_work, Nt, Rhs, Shape, Step, Vectors, P,
+    cholesky_solve, dot, gram_add, load_centring, modified_cholesky, mul3, nan_max,
+    power_of_two_above, solve, with_work, Nt, Rhs, Shape, Step, Vectors, P,
 };
 use crate::contact::ContactModel;
 use crate::grasp_map::{GraspMap, Rank};
@@ -464,7 +464,7 @@ impl<const E: usize, const R: usize> Shape<E, ENTRIES, R> for Soft<E, R> {
         if Self::MARGIN {
             ratio.powi(3)
         } else {
-            ratio * ratio.sqrt()
+            load_centring(ratio)
         }
     }
 
